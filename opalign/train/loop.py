@@ -199,10 +199,15 @@ def train(config: TrainConfig, data_dir: str | os.PathLike | None = None, checkp
 
 
 def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None = None, resume: bool = False,
-                 device: str = "cpu", progress: Progress | None = None, _start: float | None = None
-                 ) -> TrainResult:
+                 device: str = "cpu", progress: Progress | None = None, _start: float | None = None,
+                 watch: Callable[[object, int], None] | None = None) -> TrainResult:
     """The loop and the calibration of :func:`train` on a loaded :class:`TrainingSet` (in a
-    process group if one is initialised: every process must pass the same set)."""
+    process group if one is initialised: every process must pass the same set).
+
+    watch(net, step), when given, is called after every optimiser step with the network (in
+    training mode; a watcher that switches it to eval mode must switch it back) and the number
+    of steps done: the door for diagnostics such as scripts/diagnose_training.py.
+    """
     import torch
     import torch.distributed as dist
 
@@ -263,6 +268,8 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
         history.append(terms)
         if progress is not None:
             progress("train", step, config.iterations, terms)
+        if watch is not None:
+            watch(net, step)
         if rank == 0 and checkpoint is not None and config.checkpoint_every and step % config.checkpoint_every == 0:
             save_state()
     if stopped_early:

@@ -1,0 +1,143 @@
+"""Watch a short training run of the opalign network against ground truth, step by step.
+
+    .venv/bin/python scripts/diagnose_training.py --category suitcase --steps 600 [--every 100]
+        [--scans 240] [--instances 24] [--batch 12] [--loss '{"w_regS": 100}'] [--net '{}']
+        [--out docs/diagnostics/suitcase.md]
+
+A developer's tool, not part of training: training never reads GT, this script does, on the
+first 24 training scans (the calibration records), to say which stage of the method works.
+Every ``--every`` steps it prints one row:
+
+- frame: median angle (degrees) between each cloud's object-level rotation, composed with its
+  GT pose, and the mean of those; "mod flips" takes the best of the four 180-degree turns
+  about the axes, so a frame that is consistent up to a box's symmetry scores near 0 there.
+  A working canonical frame is the first thing the method needs (DESIGN.md, CPU budget).
+- residual per GT part: mean distance from each part's points of X_o to the reconstruction Y.
+  Equal residuals mean Y follows the articulation, and the part level has nothing to align.
+- IoU per part (best label permutation), the mean probability of each predicted part, and the
+  correlation of the predicted relative joint state of X_o with the GT state.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from opalign.data.normalise import Normalisation, sample_indices
+from opalign.eval.metrics import best_permutation, part_ious, rotation_error_deg
+from opalign.kernels import chordal_mean
+from opalign.train.config import TrainConfig
+from opalign.train.data import build_training_set, data_source, generated_scans, reduce_scan
+from opalign.train.loop import train_on_set
+
+_FLIPS = np.stack([np.diag(v) for v in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])]).astype(np.float64)
+
+
+def frame_spread(composed: np.ndarray) -> tuple[float, float]:
+    """(plain, modulo axis flips) median angle in degrees of rotations (B, 3, 3) to their mean."""
+    mean = chordal_mean(composed)
+    plain = rotation_error_deg(composed, np.broadcast_to(mean, composed.shape))
+    flipped = np.min([rotation_error_deg(composed @ f, np.broadcast_to(mean, composed.shape)) for f in _FLIPS],
+                     axis=0)
+    return float(np.median(plain)), float(np.median(flipped))
+
+
+class Watcher:
+    """Diagnostics of the network on fixed clouds with GT (see the module docstring)."""
+
+    def __init__(self, calibration, num_parts: int, every: int, seed: int = 7, count: int = 24):
+        rng = np.random.default_rng(seed)
+        clouds, self.labels, self.states, self.gt_rot = [], [], [], []
+        for record in calibration[:count]:
+            rows = sample_indices(record.points.shape[0], 1024, 0)
+            points = record.points[rows]
+            turn = Rotation.random(random_state=rng).as_matrix()
+            clouds.append(Normalisation.from_points(points).to_norm(points) @ turn.T)
+            self.labels.append(record.gt.labels[record.rows[rows]])
+            self.states.append(record.gt.joint_states)
+            self.gt_rot.append(turn @ record.gt.part_rotations[0])
+        self.clouds = np.stack(clouds).astype(np.float32)
+        self.states, self.gt_rot = np.stack(self.states), np.stack(self.gt_rot)
+        self.num_parts, self.every, self.rows = num_parts, every, []
+        self.start = time.monotonic()
+
+    def __call__(self, net, step: int) -> None:
+        if step % self.every:
+            return
+        import torch
+
+        net.eval()
+        with torch.no_grad():
+            out = net(torch.from_numpy(self.clouds))
+        net.train()
+        seg = out.part_x.seg.numpy()
+        predicted = seg.argmax(-1)
+        ious = []
+        for pred, gt in zip(predicted, self.labels):
+            perm = best_permutation(pred, gt, self.num_parts)
+            ious.append(part_ious(np.argsort(perm)[pred], gt, self.num_parts))
+        relative = (out.part_x.states[..., 1] - out.part_x.states[..., 0]).numpy()
+        corr = [float(np.corrcoef(relative[:, j], self.states[:, j])[0, 1]) if relative[:, j].std() > 0 else 0.0
+                for j in range(self.states.shape[1])]
+        residual = torch.cdist(out.points_obj, out.recon).min(-1).values.numpy()
+        by_part = [float(residual[np.stack(self.labels) == p].mean()) for p in range(self.num_parts)]
+        plain, flips = frame_spread(out.R_canon_cam.numpy().astype(np.float64) @ self.gt_rot)
+        row = {"step": step, "minutes": (time.monotonic() - self.start) / 60, "frame": plain,
+               "frame_mod_flips": flips, "residual": by_part, "iou": np.mean(ious, axis=0).tolist(),
+               "part_share": seg.mean(axis=(0, 1)).tolist(), "state_corr": corr}
+        self.rows.append(row)
+        print(json.dumps({k: np.round(v, 3).tolist() for k, v in row.items()}), flush=True)
+
+
+def table(rows: list[dict]) -> str:
+    def fmt(values):
+        return " / ".join(f"{v:.2f}" for v in values)
+
+    lines = ["| step | min | frame deg | mod flips deg | residual per GT part | IoU per part | part share "
+             "| state corr |", "|---:|---:|---:|---:|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['step']} | {r['minutes']:.1f} | {r['frame']:.0f} | {r['frame_mod_flips']:.0f} "
+                     f"| {fmt(r['residual'])} | {fmt(r['iou'])} | {fmt(r['part_share'])} | {fmt(r['state_corr'])} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--category", required=True)
+    parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--every", type=int, default=100)
+    parser.add_argument("--scans", type=int, default=240)
+    parser.add_argument("--instances", type=int, default=24)
+    parser.add_argument("--batch", type=int, default=12)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--loss", default="{}", help="LossConfig overrides, JSON")
+    parser.add_argument("--net", default="{}", help="NetConfig overrides, JSON")
+    parser.add_argument("--out", type=Path, help="markdown file for the table (and the command)")
+    args = parser.parse_args(argv)
+    config = TrainConfig(category=args.category, iterations=args.steps, batch_size=args.batch,
+                         num_scans=args.scans, num_instances=args.instances, seed=args.seed,
+                         checkpoint_every=0, time_limit_s=None, calibration_scans=24,
+                         loss=json.loads(args.loss), net=json.loads(args.net))
+    reduced = [reduce_scan(scan, index, config) for index, scan in generated_scans(config)]
+    data = build_training_set(reduced, config, data_source(config, None))
+    from opalign.categories import get_category
+
+    watcher = Watcher(data.calibration, get_category(args.category).num_parts, args.every)
+    train_on_set(config, data, watch=watcher)
+    text = table(watcher.rows)
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        command = "python scripts/diagnose_training.py " + " ".join(sys.argv[1:] if argv is None else argv)
+        args.out.write_text(f"`{command}`\n\n{text}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
