@@ -25,6 +25,10 @@ MEAN_RADIUS = 0.5
 
 # Rows handled at once by the chunked loops below: bounded memory for clouds of any size.
 _CHUNK = 1 << 18
+# Fewer query points than this run on one thread: starting the query's worker threads costs more
+# than it saves (measured: 1,024 points 0.50 ms on one thread, 1.17 ms on two; 100,000 points
+# 49 ms and 31 ms).
+_PARALLEL_QUERY = 50_000
 
 # numpy's Generator.hypergeometric takes populations below 10**9 only.
 _MAX_SAMPLE_POPULATION = 10**9 - 1
@@ -199,6 +203,6 @@ def propagate_labels(
         chunk = np.asarray(points_all[start : start + _CHUNK], dtype=np.float64)
         if not np.isfinite(chunk).all():
             raise BadInputError("points_all has NaN or infinite coordinates")
-        _, nearest = tree.query(chunk, k=1, workers=-1)
+        _, nearest = tree.query(chunk, k=1, workers=-1 if chunk.shape[0] >= _PARALLEL_QUERY else 1)
         labels[start : start + chunk.shape[0]] = labels_sampled[nearest]
     return labels

@@ -101,12 +101,16 @@ class OPAlignMethod(Method):
             raise NotFittedError(f"the opalign method for {self.category!r} is neither fitted nor loaded")
         from ..data.io import validate_points
         from ..data.normalise import propagate_labels
+        from ..runtime import single_threaded
         from ..train.calibrate import assemble, observe
 
         validate_points(points, self.min_points)
         start = time.perf_counter()
         points = np.asarray(points, dtype=np.float64)
-        obs = observe(self.net_, points, self.num_points_, self.seed_)
+        # One cloud is too small work for two threads (opalign.runtime); a CUDA network is
+        # unaffected.
+        with single_threaded():
+            obs = observe(self.net_, points, self.num_points_, self.seed_)
         t0 = time.perf_counter()
         parts, joints, labels_sample = assemble(self.calibration_, self.category_spec, obs)
         t1 = time.perf_counter()

@@ -242,8 +242,9 @@ class LiftedLocalNet(nn.Module):
         for layer, norm in zip(self.layers, self.norms[:-1]):
             h = layer(torch.relu(norm(h)))
         # relu and a positive-scale norm commute with the max over points; pooling first keeps
-        # the norm and relu off the largest tensor (the step is memory-bound on a CPU).
-        f = torch.relu(self.norms[-1](h.max(dim=1).values))  # (B, A, D)
+        # the norm and relu off the largest tensor (the step is memory-bound on a CPU). amax,
+        # not max: max also finds the indices, which made it 5x slower here (1.6 ms vs 0.3).
+        f = torch.relu(self.norms[-1](h.amax(dim=1)))  # (B, A, D)
         if self.group_conv is not None:
             f = f + torch.relu(self.group_conv(f))
         return LiftedFeatures(f, f.amax(dim=1), centroid, centre_idx)
