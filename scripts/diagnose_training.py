@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -96,14 +97,14 @@ class Watcher:
 
 
 def table(rows: list[dict]) -> str:
-    def fmt(values):
-        return " / ".join(f"{v:.2f}" for v in values)
+    def fmt(values, digits=2):
+        return " / ".join(f"{v:.{digits}f}" for v in values)
 
     lines = ["| step | min | frame deg | mod flips deg | residual per GT part | IoU per part | part share "
              "| state corr |", "|---:|---:|---:|---:|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['step']} | {r['minutes']:.1f} | {r['frame']:.0f} | {r['frame_mod_flips']:.0f} "
-                     f"| {fmt(r['residual'])} | {fmt(r['iou'])} | {fmt(r['part_share'])} | {fmt(r['state_corr'])} |")
+                     f"| {fmt(r['residual'], 3)} | {fmt(r['iou'])} | {fmt(r['part_share'])} | {fmt(r['state_corr'])} |")
     return "\n".join(lines)
 
 
@@ -134,7 +135,7 @@ def main(argv=None) -> int:
     print(text)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        command = "python scripts/diagnose_training.py " + " ".join(sys.argv[1:] if argv is None else argv)
+        command = shlex.join(["python", "scripts/diagnose_training.py", *(sys.argv[1:] if argv is None else argv)])
         args.out.write_text(f"`{command}`\n\n{text}\n")
     return 0
 

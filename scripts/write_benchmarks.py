@@ -46,8 +46,10 @@ Median of 30 runs; ratio = peer time / opalign time (above 1: opalign is faster)
 
 ## Prediction (`opalign bench predict`)
 
-Shipped suitcase models, 1024-point clouds of 10 generated test scans x 3, model loaded;
-peak memory of a whole `opalign predict` process on the sample scan.
+Suitcase models (shipped; for opalign, while none ships, a network of the shipped size trained
+for one step, which times the network but predicts nothing useful), 1024-point clouds of 10
+generated test scans x 3, model loaded, one method after the other in one process; peak memory
+of a whole `opalign predict` process on the sample scan.
 
 {predict}
 
