@@ -16,6 +16,9 @@ Every ``--every`` steps it prints one row:
   Equal residuals mean Y follows the articulation, and the part level has nothing to align.
 - IoU per part (best label permutation), the mean probability of each predicted part, and the
   correlation of the predicted relative joint state of X_o with the GT state.
+- axis: the median angle between the predicted joint direction of X_o and the GT direction
+  (sign-free), and the median distance from the predicted pivot to the GT axis line
+  (normalised units), both in the frame of X_o, for the first joint.
 """
 
 from __future__ import annotations
@@ -54,12 +57,16 @@ class Watcher:
 
     def __init__(self, calibration, num_parts: int, every: int, seed: int = 7, count: int = 24):
         rng = np.random.default_rng(seed)
-        clouds, self.labels, self.states, self.gt_rot = [], [], [], []
+        clouds, self.labels, self.states, self.gt_rot, self.axes = [], [], [], [], []
         for record in calibration[:count]:
             rows = sample_indices(record.points.shape[0], 1024, 0)
             points = record.points[rows]
             turn = Rotation.random(random_state=rng).as_matrix()
-            clouds.append(Normalisation.from_points(points).to_norm(points) @ turn.T)
+            norm = Normalisation.from_points(points)
+            clouds.append(norm.to_norm(points) @ turn.T)
+            # The first joint's GT axis in the network's input frame (before centring).
+            self.axes.append((turn @ norm.pivot_to_norm(record.gt.joint_pivots[0]),
+                              turn @ record.gt.joint_directions[0]))
             self.labels.append(record.gt.labels[record.rows[rows]])
             self.states.append(record.gt.joint_states)
             self.gt_rot.append(turn @ record.gt.part_rotations[0])
@@ -88,12 +95,29 @@ class Watcher:
                 for j in range(self.states.shape[1])]
         residual = torch.cdist(out.points_obj, out.recon).min(-1).values.numpy()
         by_part = [float(residual[np.stack(self.labels) == p].mean()) for p in range(self.num_parts)]
-        plain, flips = frame_spread(out.R_canon_cam.numpy().astype(np.float64) @ self.gt_rot)
+        R_o = out.R_canon_cam.numpy().astype(np.float64)
+        plain, flips = frame_spread(R_o @ self.gt_rot)
+        direction_err, pivot_err = self.axis_errors(out, R_o)
         row = {"step": step, "minutes": (time.monotonic() - self.start) / 60, "frame": plain,
                "frame_mod_flips": flips, "residual": by_part, "iou": np.mean(ious, axis=0).tolist(),
-               "part_share": seg.mean(axis=(0, 1)).tolist(), "state_corr": corr}
+               "part_share": seg.mean(axis=(0, 1)).tolist(), "state_corr": corr,
+               "direction_deg": direction_err, "pivot": pivot_err}
         self.rows.append(row)
         print(json.dumps({k: np.round(v, 3).tolist() for k, v in row.items()}), flush=True)
+
+
+    def axis_errors(self, out, R_o: np.ndarray) -> tuple[float, float]:
+        """(median direction error deg, median pivot-to-axis distance) of joint 0 in X_o's frame."""
+        from opalign.eval.metrics import direction_error_deg, pivot_error
+
+        centroid = out.centroid.numpy().astype(np.float64)
+        t_o = out.t_canon.numpy().astype(np.float64)
+        gt_pivot = np.einsum("bij,bj->bi", R_o, np.stack([a[0] for a in self.axes]) - centroid) + t_o
+        gt_dir = np.einsum("bij,bj->bi", R_o, np.stack([a[1] for a in self.axes]))
+        pred_dir = out.part_x.directions[:, 0].numpy().astype(np.float64)
+        pred_pivot = out.part_x.pivots[:, 0].numpy().astype(np.float64)
+        return (float(np.median(direction_error_deg(pred_dir, gt_dir))),
+                float(np.median(pivot_error(pred_pivot, gt_pivot, gt_dir))))
 
 
 def table(rows: list[dict]) -> str:
@@ -101,10 +125,11 @@ def table(rows: list[dict]) -> str:
         return " / ".join(f"{v:.{digits}f}" for v in values)
 
     lines = ["| step | min | frame deg | mod flips deg | residual per GT part | IoU per part | part share "
-             "| state corr |", "|---:|---:|---:|---:|---|---|---|---|"]
+             "| state corr | axis deg | pivot |", "|---:|---:|---:|---:|---|---|---|---|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['step']} | {r['minutes']:.1f} | {r['frame']:.0f} | {r['frame_mod_flips']:.0f} "
-                     f"| {fmt(r['residual'], 3)} | {fmt(r['iou'])} | {fmt(r['part_share'])} | {fmt(r['state_corr'])} |")
+                     f"| {fmt(r['residual'], 3)} | {fmt(r['iou'])} | {fmt(r['part_share'])} | {fmt(r['state_corr'])} "
+                     f"| {r.get('direction_deg', float('nan')):.0f} | {r.get('pivot', float('nan')):.2f} |")
     return "\n".join(lines)
 
 

@@ -141,16 +141,25 @@ class PartNet(nn.Module):
     layers (the last, pooled over points, is the global feature); state_bounds: per joint type,
     |state| < bound (radians for revolute, length for prismatic; the reference's 120-degree
     range is +-60 degrees).
+
+    centre_logits: subtract each cloud's mean segmentation logit (over its points) per part.
+    This removes one degree of freedom, a per-cloud bias that moves every point towards the same
+    part, and keeps the shape of any split (a small part still gets points far above the mean).
+    In training, that bias is what the segmentation learns first whenever one slot aligns
+    slightly better everywhere, and it collapses every cloud into one part
+    (docs/diagnostics/README.md); centred, the segmentation can only learn where slots differ.
+    Off by default: the paper has no such step.
     """
 
     def __init__(self, num_parts: int, joint_types: tuple[str, ...], widths: tuple[int, ...] = (64, 128),
                  hidden: int = 64, revolute_bound: float = math.radians(60.0),
-                 prismatic_bound: float = 0.5):
+                 prismatic_bound: float = 0.5, centre_logits: bool = False):
         super().__init__()
         if num_parts < 2 or len(joint_types) < 1 or any(t not in (REVOLUTE, PRISMATIC) for t in joint_types):
             raise BadInputError(f"PartNet: need >= 2 parts and joint types in {(REVOLUTE, PRISMATIC)}")
         self.num_parts = int(num_parts)
         self.joint_types = tuple(joint_types)
+        self.centre_logits = bool(centre_logits)
         bounds = [revolute_bound if t == REVOLUTE else prismatic_bound for t in joint_types]
         self.register_buffer("state_bounds", torch.tensor(bounds, dtype=torch.float32), persistent=False)
         self.point_mlp = _mlp((3, *widths))
@@ -169,6 +178,8 @@ class PartNet(nn.Module):
         local = torch.relu(h)
         seg_hidden = torch.relu(self.seg_local(local) + self.seg_global(glob)[:, None])
         logits = self.seg_out(seg_hidden)
+        if self.centre_logits:
+            logits = logits - logits.mean(dim=1, keepdim=True)
         joint = self.joint_mlp(glob).view(points.shape[0], len(self.joint_types), 8)
         raw_dir = joint[..., 3:6]
         directions = raw_dir / torch.sqrt((raw_dir**2).sum(-1, keepdim=True) + _DIRECTION_EPS_SQ)

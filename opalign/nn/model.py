@@ -54,7 +54,8 @@ class NetConfig:
     joints: (parent, child) labels per joint; joint_types: "revolute"/"prismatic" per joint.
     num_centres, scales, backbone_widths, group_conv: see LiftedLocalNet.
     residual_max_deg: bound of the per-anchor residual rotation (>= 45 covers an anchor cell).
-    recon_points: M, the points of Y. part_*: PartNet sizes.
+    recon_points: M, the points of Y. part_*: PartNet sizes; part_centre_logits: PartNet's
+    centre_logits (off in the paper).
     revolute_bound_deg / prismatic_bound: |state| bounds per side of a joint.
     part_alpha_x / part_alpha_y: DCD sharpness (squared distances) of the part-alignment cost,
     Z -> Y and Y -> Z, which both the assignment search and L_p use (the paper's 30 / 120);
@@ -75,6 +76,7 @@ class NetConfig:
     recon_hidden: tuple[int, ...] = (256, 256)
     part_widths: tuple[int, ...] = (64, 128)
     part_hidden: int = 64
+    part_centre_logits: bool = False
     revolute_bound_deg: float = 60.0
     prismatic_bound: float = 0.5
     part_alpha_x: float = 30.0
@@ -231,7 +233,7 @@ class OPAlignNet(nn.Module):
         self.recon_head = ReconHead(dim, config.recon_points, config.recon_hidden)
         self.part_net = PartNet(config.num_parts, config.joint_types, config.part_widths,
                                 config.part_hidden, math.radians(config.revolute_bound_deg),
-                                config.prismatic_bound)
+                                config.prismatic_bound, config.part_centre_logits)
         sigma = torch.from_numpy(valid_assignments(config.joints, config.num_parts))
         self.register_buffer("assignments", sigma, persistent=False)
         self.register_buffer("slot_weights", slot_weights(sigma, config.num_parts), persistent=False)

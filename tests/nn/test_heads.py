@@ -147,3 +147,23 @@ def test_partnet_rejects_bad_layout():
     with pytest.raises(BadInputError):
         PartNet(2, ("hinge",))
     assert np.isfinite(make_partnet()(torch.zeros(1, 5, 3)).directions.detach().numpy()).all()
+
+
+def test_partnet_centred_logits_remove_only_the_per_cloud_bias():
+    plain = make_partnet()
+    torch.manual_seed(2)
+    centred = PartNet(3, (REVOLUTE, PRISMATIC), widths=(8, 16), hidden=8, revolute_bound=math.radians(60.0),
+                      prismatic_bound=0.5, centre_logits=True)
+    centred.load_state_dict(plain.state_dict())
+    pts = torch.randn(4, 30, 3)
+    a, b = plain(pts), centred(pts)
+    # Zero mean over each cloud's points, per part; the same logits up to that per-cloud shift.
+    torch.testing.assert_close(b.seg_logits.mean(dim=1), torch.zeros(4, 3), atol=1e-6, rtol=0)
+    torch.testing.assert_close(b.seg_logits, a.seg_logits - a.seg_logits.mean(dim=1, keepdim=True))
+    # A bias on the output layer (a shift of every point towards one part) changes nothing.
+    with torch.no_grad():
+        centred.seg_out.bias += torch.tensor([5.0, -2.0, 0.0])
+    torch.testing.assert_close(centred(pts).seg, b.seg)
+    # Joints are untouched.
+    for field in ("pivots", "directions", "states"):
+        torch.testing.assert_close(getattr(b, field), getattr(a, field))
