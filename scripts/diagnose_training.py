@@ -19,6 +19,12 @@ Every ``--every`` steps it prints one row:
 - axis: the median angle between the predicted joint direction of X_o and the GT direction
   (sign-free), and the median distance from the predicted pivot to the GT axis line
   (normalised units), both in the frame of X_o, for the first joint.
+
+``--oracle-axis`` is a what-if, not training: in every forward pass (training and diagnostic
+alike) the first joint's predicted pivots and directions, of X_o and of Y, are replaced by the
+GT hinge mapped into the frame of X_o (:class:`OracleAxis`), to tell whether the rest of the
+method works once the axis is right. Its axis columns still report the network's own, unused,
+prediction.
 """
 
 from __future__ import annotations
@@ -33,11 +39,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from opalign.data.normalise import Normalisation, sample_indices
+from opalign.data.normalise import MEAN_RADIUS, Normalisation, sample_indices
 from opalign.eval.metrics import best_permutation, part_ious, rotation_error_deg
 from opalign.kernels import chordal_mean
 from opalign.train.config import TrainConfig
-from opalign.train.data import build_training_set, data_source, generated_scans, reduce_scan
+from opalign.train.data import build_training_set, data_source, generated_scans, reduce_scan, step_draws
 from opalign.train.loop import train_on_set
 
 _FLIPS = np.stack([np.diag(v) for v in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])]).astype(np.float64)
@@ -52,10 +58,68 @@ def frame_spread(composed: np.ndarray) -> tuple[float, float]:
     return float(np.median(plain)), float(np.median(flipped))
 
 
+class OracleAxis:
+    """The GT hinge of joint 0 in place of the predicted one (module docstring, --oracle-axis).
+
+    ``axis`` holds (pivots (B, 3), directions (B, 3)) in the network's centred input frame for
+    the next forward pass (None: the predicted axis is kept); :meth:`install` patches
+    :mod:`opalign.nn.model` to use it.
+    """
+
+    def __init__(self, data, config: TrainConfig):
+        if len(data.calibration) != data.pools.shape[0]:
+            raise SystemExit("--oracle-axis needs the GT of every training scan")
+        self.data, self.config = data, config
+        self.norms = [Normalisation.from_points(r.points) for r in data.calibration]
+        self.axis = None
+        self.pose = None
+
+    def for_step(self, step: int) -> None:
+        """The axis of the clouds of training step ``step`` (as opalign.train.data.step_batch draws them)."""
+        draws = step_draws(self.config, step, *self.data.pools.shape[:2])
+        clouds = np.einsum("bnj,bij->bni", self.data.pools[draws.which[:, None], draws.rows].astype(np.float64),
+                           draws.R) + draws.noise
+        # normalise_clouds' centring and scaling, applied to the pivots
+        centre = clouds.mean(axis=1)
+        scale = MEAN_RADIUS / np.linalg.norm(clouds - centre[:, None], axis=-1).mean(axis=1)
+        records = [self.data.calibration[w] for w in draws.which]
+        pivots = np.stack([self.norms[w].to_norm(self.data.calibration[w].gt.joint_pivots[0])
+                           for w in draws.which])
+        pivots = (np.einsum("bj,bij->bi", pivots, draws.R) - centre) * scale[:, None]
+        directions = np.einsum("bj,bij->bi", np.stack([r.gt.joint_directions[0] for r in records]), draws.R)
+        self.axis = (pivots, directions)
+
+    def install(self) -> None:
+        import torch
+        import opalign.nn.model as model
+
+        choose, motions = model._choose_candidates, model.slot_motions
+
+        def choose_and_keep(points_c, recon, candidates):
+            costs, best = choose(points_c, recon, candidates)
+            rows = torch.arange(best.shape[0])
+            self.pose = (candidates.R_canon_cam[rows, best].detach(), candidates.t_canon[rows, best].detach())
+            return costs, best
+
+        def oracle_motions(px, dx, sx, py, dy, sy, joint_types):
+            if self.axis is None:
+                return motions(px, dx, sx, py, dy, sy, joint_types)
+            R_o, t_o = self.pose
+            pivot = torch.as_tensor(self.axis[0], dtype=px.dtype)[:, None] @ R_o.transpose(-1, -2)
+            direction = torch.as_tensor(self.axis[1], dtype=dx.dtype)[:, None] @ R_o.transpose(-1, -2)
+            px, dx, py, dy = px.clone(), dx.clone(), py.clone(), dy.clone()
+            px[:, 0] = py[:, 0] = pivot[:, 0] + t_o
+            dx[:, 0] = dy[:, 0] = direction[:, 0]
+            return motions(px, dx, sx, py, dy, sy, joint_types)
+
+        model._choose_candidates, model.slot_motions = choose_and_keep, oracle_motions
+
+
 class Watcher:
     """Diagnostics of the network on fixed clouds with GT (see the module docstring)."""
 
-    def __init__(self, calibration, num_parts: int, every: int, seed: int = 7, count: int = 24):
+    def __init__(self, calibration, num_parts: int, every: int, seed: int = 7, count: int = 24,
+                 oracle: OracleAxis | None = None):
         rng = np.random.default_rng(seed)
         clouds, self.labels, self.states, self.gt_rot, self.axes = [], [], [], [], []
         for record in calibration[:count]:
@@ -72,7 +136,7 @@ class Watcher:
             self.gt_rot.append(turn @ record.gt.part_rotations[0])
         self.clouds = np.stack(clouds).astype(np.float32)
         self.states, self.gt_rot = np.stack(self.states), np.stack(self.gt_rot)
-        self.num_parts, self.every, self.rows = num_parts, every, []
+        self.num_parts, self.every, self.rows, self.oracle = num_parts, every, [], oracle
         self.start = time.monotonic()
 
     def __call__(self, net, step: int) -> None:
@@ -80,6 +144,9 @@ class Watcher:
             return
         import torch
 
+        if self.oracle is not None:
+            pivots = np.stack([a[0] for a in self.axes]) - self.clouds.mean(axis=1)
+            self.oracle.axis = (pivots, np.stack([a[1] for a in self.axes]))
         net.eval()
         with torch.no_grad():
             out = net(torch.from_numpy(self.clouds))
@@ -144,18 +211,34 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--loss", default="{}", help="LossConfig overrides, JSON")
     parser.add_argument("--net", default="{}", help="NetConfig overrides, JSON")
+    parser.add_argument("--oracle-axis", action="store_true", help="what-if: the GT hinge replaces the predicted one")
     parser.add_argument("--out", type=Path, help="markdown file for the table (and the command)")
     args = parser.parse_args(argv)
     config = TrainConfig(category=args.category, iterations=args.steps, batch_size=args.batch,
                          num_scans=args.scans, num_instances=args.instances, seed=args.seed,
-                         checkpoint_every=0, time_limit_s=None, calibration_scans=24,
+                         checkpoint_every=0, time_limit_s=None,
+                         calibration_scans=args.scans if args.oracle_axis else 24,
                          loss=json.loads(args.loss), net=json.loads(args.net))
     reduced = [reduce_scan(scan, index, config) for index, scan in generated_scans(config)]
     data = build_training_set(reduced, config, data_source(config, None))
     from opalign.categories import get_category
 
-    watcher = Watcher(data.calibration, get_category(args.category).num_parts, args.every)
-    train_on_set(config, data, watch=watcher)
+    oracle = None
+    if args.oracle_axis:
+        oracle = OracleAxis(data, config)
+        oracle.install()
+        oracle.for_step(0)
+    watcher = Watcher(data.calibration, get_category(args.category).num_parts, args.every, oracle=oracle)
+
+    def watch(net, step):
+        watcher(net, step)
+        if oracle is not None:
+            # The next training step's clouds; none after the last (the calibration predicts).
+            oracle.axis = None
+            if step < config.iterations:
+                oracle.for_step(step)
+
+    train_on_set(config, data, watch=watch)
     text = table(watcher.rows)
     print(text)
     if args.out is not None:

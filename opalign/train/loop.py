@@ -109,6 +109,14 @@ def _setup_distributed(device: str) -> tuple[int, int, "torch.device", bool]:
     return rank, world, torch.device("cpu"), created
 
 
+def _check_run(config: TrainConfig, world: int, checkpoint: str | None, resume: bool) -> None:
+    """The run's batch divides over its processes, and a resumed run has its checkpoint."""
+    if config.batch_size % world:
+        raise BadInputError(f"batch size {config.batch_size} does not divide over {world} processes")
+    if resume and (checkpoint is None or not os.path.exists(checkpoint)):
+        raise BadInputError("no training checkpoint to resume from", checkpoint)
+
+
 def _load_data(config: TrainConfig, data_dir, workers: int, rank: int, world: int,
                progress: Progress | None) -> TrainingSet:
     """This process's share of the scans, reduced to pools, gathered across processes."""
@@ -185,10 +193,7 @@ def train(config: TrainConfig, data_dir: str | os.PathLike | None = None, checkp
     start = time.monotonic()
     rank, world, dev, created = _setup_distributed(device)
     try:
-        if config.batch_size % world:
-            raise BadInputError(f"batch size {config.batch_size} does not divide over {world} processes")
-        if resume and (checkpoint is None or not os.path.exists(checkpoint)):
-            raise BadInputError("no training checkpoint to resume from", checkpoint)
+        _check_run(config, world, checkpoint, resume)
         data = _load_data(config, data_dir, workers, rank, world, progress)
         return train_on_set(config, data, checkpoint, resume, device, progress, _start=start)
     finally:
@@ -219,10 +224,7 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
     start = time.monotonic() if _start is None else _start
     data_s = time.monotonic() - start
     rank, world, dev, _ = _setup_distributed(device)
-    if config.batch_size % world:
-        raise BadInputError(f"batch size {config.batch_size} does not divide over {world} processes")
-    if resume and (checkpoint is None or not os.path.exists(checkpoint)):
-        raise BadInputError("no training checkpoint to resume from", checkpoint)
+    _check_run(config, world, checkpoint, resume)
     loss_config = LossConfig.from_dict(config.loss)
     torch.manual_seed(config.seed)
     net = OPAlignNet(NetConfig.for_category(config.category, **config.net))
