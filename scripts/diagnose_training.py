@@ -16,6 +16,9 @@ Every ``--every`` steps it prints one row:
   Equal residuals mean Y follows the articulation, and the part level has nothing to align.
 - IoU per part (best label permutation), the mean probability of each predicted part, and the
   correlation of the predicted relative joint state of X_o with the GT state.
+- L_o / L_p: the object- and part-alignment losses on these clouds (training's loss config).
+  A recipe that works should make L_p clearly lower than L_o, and lower with the right axis
+  (compare a run with ``--oracle-axis``) than with a wrong one.
 - axis: the median angle between the predicted joint direction of X_o and the GT direction
   (sign-free), and the median distance from the predicted pivot to the GT axis line
   (normalised units), both in the frame of X_o, for the first joint.
@@ -119,7 +122,7 @@ class Watcher:
     """Diagnostics of the network on fixed clouds with GT (see the module docstring)."""
 
     def __init__(self, calibration, num_parts: int, every: int, seed: int = 7, count: int = 24,
-                 oracle: OracleAxis | None = None):
+                 oracle: OracleAxis | None = None, loss=None):
         rng = np.random.default_rng(seed)
         clouds, self.labels, self.states, self.gt_rot, self.axes = [], [], [], [], []
         for record in calibration[:count]:
@@ -137,6 +140,7 @@ class Watcher:
         self.clouds = np.stack(clouds).astype(np.float32)
         self.states, self.gt_rot = np.stack(self.states), np.stack(self.gt_rot)
         self.num_parts, self.every, self.rows, self.oracle = num_parts, every, [], oracle
+        self.loss = loss
         self.start = time.monotonic()
 
     def __call__(self, net, step: int) -> None:
@@ -162,13 +166,17 @@ class Watcher:
                 for j in range(self.states.shape[1])]
         residual = torch.cdist(out.points_obj, out.recon).min(-1).values.numpy()
         by_part = [float(residual[np.stack(self.labels) == p].mean()) for p in range(self.num_parts)]
+        from opalign.train.losses import loss_terms
+
+        losses = loss_terms(out, self.loss)
         R_o = out.R_canon_cam.numpy().astype(np.float64)
         plain, flips = frame_spread(R_o @ self.gt_rot)
         direction_err, pivot_err = self.axis_errors(out, R_o)
         row = {"step": step, "minutes": (time.monotonic() - self.start) / 60, "frame": plain,
                "frame_mod_flips": flips, "residual": by_part, "iou": np.mean(ious, axis=0).tolist(),
                "part_share": seg.mean(axis=(0, 1)).tolist(), "state_corr": corr,
-               "direction_deg": direction_err, "pivot": pivot_err}
+               "direction_deg": direction_err, "pivot": pivot_err,
+               "L_o": float(losses["o"].mean()), "L_p": float(losses["p"].mean())}
         self.rows.append(row)
         print(json.dumps({k: np.round(v, 3).tolist() for k, v in row.items()}), flush=True)
 
@@ -192,11 +200,12 @@ def table(rows: list[dict]) -> str:
         return " / ".join(f"{v:.{digits}f}" for v in values)
 
     lines = ["| step | min | frame deg | mod flips deg | residual per GT part | IoU per part | part share "
-             "| state corr | axis deg | pivot |", "|---:|---:|---:|---:|---|---|---|---|---:|---:|"]
+             "| state corr | axis deg | pivot | L_o | L_p |", "|---:|---:|---:|---:|---|---|---|---|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['step']} | {r['minutes']:.1f} | {r['frame']:.0f} | {r['frame_mod_flips']:.0f} "
                      f"| {fmt(r['residual'], 3)} | {fmt(r['iou'])} | {fmt(r['part_share'])} | {fmt(r['state_corr'])} "
-                     f"| {r.get('direction_deg', float('nan')):.0f} | {r.get('pivot', float('nan')):.2f} |")
+                     f"| {r.get('direction_deg', float('nan')):.0f} | {r.get('pivot', float('nan')):.2f} "
+                     f"| {r.get('L_o', float('nan')):.3f} | {r.get('L_p', float('nan')):.3f} |")
     return "\n".join(lines)
 
 
@@ -228,7 +237,10 @@ def main(argv=None) -> int:
         oracle = OracleAxis(data, config)
         oracle.install()
         oracle.for_step(0)
-    watcher = Watcher(data.calibration, get_category(args.category).num_parts, args.every, oracle=oracle)
+    from opalign.train.losses import LossConfig
+
+    watcher = Watcher(data.calibration, get_category(args.category).num_parts, args.every, oracle=oracle,
+                      loss=LossConfig.from_dict(config.loss))
 
     def watch(net, step):
         watcher(net, step)
