@@ -7,11 +7,22 @@ asserts vanish under ``python -O``.
 
 from __future__ import annotations
 
+import dataclasses
+
 
 def one_line(err: object, limit: int = 200) -> str:
     """An exception's text fit for a one-line error message: whitespace collapsed, shortened."""
     text = " ".join(str(err).split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_fields(record_type, keys, owner: str) -> None:
+    """Raise :class:`BadInputError` naming the keys that are not fields of the dataclass
+    ``record_type`` (and the fields it has); ``owner`` starts the message."""
+    names = {f.name for f in dataclasses.fields(record_type)}
+    unknown = set(keys) - names
+    if unknown:
+        raise BadInputError(f"{owner}: unknown fields {sorted(unknown)}; known: {sorted(names)}")
 
 
 class OpalignError(Exception):

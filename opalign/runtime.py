@@ -13,14 +13,14 @@ from __future__ import annotations
 import contextlib
 from typing import Iterator
 
+import numba
+import torch
+
 
 @contextlib.contextmanager
 def single_threaded() -> Iterator[None]:
     """Run the block with 1 torch thread and 1 numba thread; the caller's settings are restored
     afterwards, also when the block raises."""
-    import numba
-    import torch
-
     torch_threads, numba_threads = torch.get_num_threads(), numba.get_num_threads()
     torch.set_num_threads(1)
     numba.set_num_threads(1)

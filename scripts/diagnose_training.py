@@ -42,12 +42,18 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+import opalign.nn.model as model  # first: importing opalign sets the OpenMP wait policy torch reads
+import torch
+from opalign.categories import get_category
+
 from opalign.data.normalise import MEAN_RADIUS, Normalisation, sample_indices
-from opalign.eval.metrics import best_permutation, part_ious, rotation_error_deg
+from opalign.eval.metrics import (best_permutation, direction_error_deg, part_ious, pivot_error,
+                                  rotation_error_deg)
 from opalign.kernels import chordal_mean
 from opalign.train.config import TrainConfig
 from opalign.train.data import build_training_set, data_source, generated_scans, reduce_scan, step_draws
 from opalign.train.loop import train_on_set
+from opalign.train.losses import LossConfig, loss_terms
 
 _FLIPS = np.stack([np.diag(v) for v in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])]).astype(np.float64)
 
@@ -93,9 +99,6 @@ class OracleAxis:
         self.axis = (pivots, directions)
 
     def install(self) -> None:
-        import torch
-        import opalign.nn.model as model
-
         choose, motions = model._choose_candidates, model.slot_motions
 
         def choose_and_keep(points_c, recon, candidates):
@@ -124,7 +127,7 @@ class Watcher:
     def __init__(self, calibration, num_parts: int, every: int, seed: int = 7, count: int = 24,
                  oracle: OracleAxis | None = None, loss=None):
         rng = np.random.default_rng(seed)
-        clouds, self.labels, self.states, self.gt_rot, self.axes = [], [], [], [], []
+        clouds, self.labels, self.states, self.gt_rot, axes = [], [], [], [], []
         for record in calibration[:count]:
             rows = sample_indices(record.points.shape[0], 1024, 0)
             points = record.points[rows]
@@ -132,13 +135,15 @@ class Watcher:
             norm = Normalisation.from_points(points)
             clouds.append(norm.to_norm(points) @ turn.T)
             # The first joint's GT axis in the network's input frame (before centring).
-            self.axes.append((turn @ norm.pivot_to_norm(record.gt.joint_pivots[0]),
+            axes.append((turn @ norm.pivot_to_norm(record.gt.joint_pivots[0]),
                               turn @ record.gt.joint_directions[0]))
             self.labels.append(record.gt.labels[record.rows[rows]])
             self.states.append(record.gt.joint_states)
             self.gt_rot.append(turn @ record.gt.part_rotations[0])
         self.clouds = np.stack(clouds).astype(np.float32)
         self.states, self.gt_rot = np.stack(self.states), np.stack(self.gt_rot)
+        self.axis_pivots = np.stack([pivot for pivot, _ in axes])
+        self.axis_directions = np.stack([direction for _, direction in axes])
         self.num_parts, self.every, self.rows, self.oracle = num_parts, every, [], oracle
         self.loss = loss
         self.start = time.monotonic()
@@ -146,11 +151,8 @@ class Watcher:
     def __call__(self, net, step: int) -> None:
         if step % self.every:
             return
-        import torch
-
         if self.oracle is not None:
-            pivots = np.stack([a[0] for a in self.axes]) - self.clouds.mean(axis=1)
-            self.oracle.axis = (pivots, np.stack([a[1] for a in self.axes]))
+            self.oracle.axis = (self.axis_pivots - self.clouds.mean(axis=1), self.axis_directions)
         net.eval()
         with torch.no_grad():
             out = net(torch.from_numpy(self.clouds))
@@ -166,8 +168,6 @@ class Watcher:
                 for j in range(self.states.shape[1])]
         residual = torch.cdist(out.points_obj, out.recon).min(-1).values.numpy()
         by_part = [float(residual[np.stack(self.labels) == p].mean()) for p in range(self.num_parts)]
-        from opalign.train.losses import loss_terms
-
         losses = loss_terms(out, self.loss)
         R_o = out.R_canon_cam.numpy().astype(np.float64)
         plain, flips = frame_spread(R_o @ self.gt_rot)
@@ -180,15 +180,12 @@ class Watcher:
         self.rows.append(row)
         print(json.dumps({k: np.round(v, 3).tolist() for k, v in row.items()}), flush=True)
 
-
     def axis_errors(self, out, R_o: np.ndarray) -> tuple[float, float]:
         """(median direction error deg, median pivot-to-axis distance) of joint 0 in X_o's frame."""
-        from opalign.eval.metrics import direction_error_deg, pivot_error
-
         centroid = out.centroid.numpy().astype(np.float64)
         t_o = out.t_canon.numpy().astype(np.float64)
-        gt_pivot = np.einsum("bij,bj->bi", R_o, np.stack([a[0] for a in self.axes]) - centroid) + t_o
-        gt_dir = np.einsum("bij,bj->bi", R_o, np.stack([a[1] for a in self.axes]))
+        gt_pivot = np.einsum("bij,bj->bi", R_o, self.axis_pivots - centroid) + t_o
+        gt_dir = np.einsum("bij,bj->bi", R_o, self.axis_directions)
         pred_dir = out.part_x.directions[:, 0].numpy().astype(np.float64)
         pred_pivot = out.part_x.pivots[:, 0].numpy().astype(np.float64)
         return (float(np.median(direction_error_deg(pred_dir, gt_dir))),
@@ -230,15 +227,12 @@ def main(argv=None) -> int:
                          loss=json.loads(args.loss), net=json.loads(args.net))
     reduced = [reduce_scan(scan, index, config) for index, scan in generated_scans(config)]
     data = build_training_set(reduced, config, data_source(config, None))
-    from opalign.categories import get_category
 
     oracle = None
     if args.oracle_axis:
         oracle = OracleAxis(data, config)
         oracle.install()
         oracle.for_step(0)
-    from opalign.train.losses import LossConfig
-
     watcher = Watcher(data.calibration, get_category(args.category).num_parts, args.every, oracle=oracle,
                       loss=LossConfig.from_dict(config.loss))
 

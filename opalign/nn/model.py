@@ -31,7 +31,7 @@ import torch
 from torch import nn
 
 from ..categories import Category, get_category
-from ..errors import BadInputError, ShapeError
+from ..errors import BadInputError, ShapeError, check_fields
 from ..ops import select_anchor
 from .alignment import (
     SlotMotions,
@@ -95,10 +95,7 @@ class NetConfig:
         return base.replace(**overrides)
 
     def replace(self, **overrides) -> "NetConfig":
-        names = {f.name for f in dataclasses.fields(self)}
-        unknown = set(overrides) - names
-        if unknown:
-            raise BadInputError(f"NetConfig: unknown fields {sorted(unknown)}; known: {sorted(names)}")
+        check_fields(type(self), overrides, "NetConfig")
         return dataclasses.replace(self, **overrides)
 
     def to_dict(self) -> dict:
@@ -108,10 +105,7 @@ class NetConfig:
     @classmethod
     def from_dict(cls, data: dict) -> "NetConfig":
         """Inverse of to_dict (lists back to tuples)."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise BadInputError(f"NetConfig: unknown fields {sorted(unknown)}")
+        check_fields(cls, data, "NetConfig")
         fixed = {}
         for key, value in data.items():
             if key == "joints":

@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ..categories import get_category
-from ..errors import BadInputError
+from ..errors import BadInputError, check_fields
 
 #: Steps of a default run. Measured on the 2-core machine (batch 16, 1024 points, torch's 2
 #: threads): 0.46-0.54 s a step while the other core is mostly free (512 points cost nearly as
@@ -95,10 +95,7 @@ class TrainConfig:
         return self.lr * 0.5 ** (step // self.lr_halve_every)
 
     def replace(self, **changes) -> "TrainConfig":
-        names = {f.name for f in dataclasses.fields(self)}
-        unknown = set(changes) - names
-        if unknown:
-            raise BadInputError(f"training config: unknown fields {sorted(unknown)}; known: {sorted(names)}")
+        check_fields(type(self), changes, "training config")
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
@@ -106,10 +103,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise BadInputError(f"training config: unknown fields {sorted(unknown)}")
+        check_fields(cls, data, "training config")
         return cls(**data)
 
     def same_curve_as(self, other: "TrainConfig") -> list[str]:

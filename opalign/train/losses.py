@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
-from ..errors import BadInputError
+from ..errors import BadInputError, check_fields
 from ..nn.alignment import shared_slot_pairs
 from ..nn.model import OPAlignOutput
 from ..ops import dcd_one_way, density_regulariser, safe_sqrt
@@ -71,10 +71,7 @@ class LossConfig:
     @classmethod
     def from_dict(cls, data: dict) -> "LossConfig":
         """From a training config's mapping (lists become tuples); unknown keys are an error."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise BadInputError(f"LossConfig: unknown keys {sorted(unknown)}; known: {sorted(names)}")
+        check_fields(cls, data, "LossConfig")
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
     def to_dict(self) -> dict:
