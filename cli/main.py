@@ -122,6 +122,27 @@ def evaluate(model, data, method, out):
         fail(f"{data}: no scan could be scored ({len(result.failures)} failed)")
 
 
+def _config_fields(text: str) -> dict:
+    """The TrainConfig fields of ``--config``: a JSON object given inline or as a file's path."""
+    import json
+    import os
+
+    from opalign.errors import BadInputError
+
+    source = text if os.path.isfile(text) else None
+    try:
+        fields = json.loads(open(text, encoding="utf-8").read() if source else text)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        what = "not valid JSON" if source else "neither a file nor a JSON object"
+        raise BadInputError(f"--config: {what} ({err})", source) from None
+    if not isinstance(fields, dict):
+        raise BadInputError(f"--config: expected a JSON object, got {type(fields).__name__}", source)
+    for key in ("category", "seed"):
+        if key in fields:
+            raise BadInputError(f"--config: give {key} with --{key}, not in the config", source)
+    return fields
+
+
 @cli.command()
 @click.option("--category", required=True, help="The category to train (see SPEC section 1).")
 @click.option("--data", type=click.Path(), help="Folder of training scans; generated in memory when not given.")
@@ -135,9 +156,13 @@ def evaluate(model, data, method, out):
 @click.option("--time-limit", type=float, help="Minutes the whole run may take (default 40; 0: no limit).")
 @click.option("--workers", type=int, default=2, show_default=True, help="Processes generating the data.")
 @click.option("--threads", type=int, help="Torch CPU threads per process (default: torch's).")
+@click.option("--config", "config_json", metavar="JSON|FILE",
+              help="Training config fields as a JSON object, inline or in a file, e.g. "
+                   "'{\"loss\": {\"w_regS\": 100}, \"net\": {\"part_centre_logits\": true}}'; "
+                   "the options above win over it.")
 @handle_errors
 def train(category, data, iterations, batch, seed, device, out, resume, checkpoint_every, time_limit,
-          workers, threads):
+          workers, threads, config_json):
     """Train the OP-Align method on one category, self-supervised, and calibrate it.
 
     Ground truth of the training scans is read only by the final calibration step. Run under
@@ -149,7 +174,8 @@ def train(category, data, iterations, batch, seed, device, out, resume, checkpoi
     from opalign.train.config import TrainConfig
     from opalign.train.loop import train_model
 
-    changes = {"seed": seed}
+    changes = _config_fields(config_json) if config_json is not None else {}
+    changes["seed"] = seed
     for key, value in (("iterations", iterations), ("batch_size", batch), ("checkpoint_every", checkpoint_every)):
         if value is not None:
             changes[key] = value

@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/train_models.py [--categories laptop,...] [--work build/opalign_models]
                                              [--iterations N] [--test-scans 100] [--force]
+                                             [--loss JSON] [--net JSON]
 
 Per category: generate the training scans in memory (seed 0), train, calibrate (the only GT
 use), score on a generated test split, then copy the model to
@@ -60,9 +61,10 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
     from opalign.train.loop import train_model
 
     work = Path(args.work)
-    config = TrainConfig(category, time_limit_s=None)
+    config = TrainConfig(category, time_limit_s=None, loss=json.loads(args.loss), net=json.loads(args.net))
     if args.iterations:
         config = config.replace(iterations=args.iterations)
+    overrides = {k: v for k, v in (("loss", config.loss), ("net", config.net)) if v}
     model = work / f"{category}.pt"
     checkpoint = work / f"{category}.pt.train"
     resume = checkpoint.exists()
@@ -78,7 +80,8 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
         "opalign_version": __version__,
         "command": command,
         "equivalent_cli": f"opalign train --category {category} --seed {config.seed} "
-                          f"--iterations {config.iterations} --time-limit 0",
+                          f"--iterations {config.iterations} --time-limit 0"
+                          + (f" --config '{json.dumps(overrides)}'" if overrides else ""),
         "seed": config.seed,
         "data": result.source,
         "iterations": config.iterations,
@@ -110,6 +113,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, help="override the default training length")
     parser.add_argument("--test-scans", type=int, default=100, help="generated test scans scored per category")
     parser.add_argument("--force", action="store_true", help="retrain categories already shipped")
+    parser.add_argument("--loss", default="{}", help="JSON object of LossConfig overrides")
+    parser.add_argument("--net", default="{}", help="JSON object of NetConfig overrides")
     parser.add_argument("--out", default=str(OUT), help="where the models go (default: inside the package)")
     args = parser.parse_args()
     work = Path(args.work)

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 from ..categories import get_category
 from ..errors import BadInputError, check_fields
+from ..nn import NetConfig
+from .losses import LossConfig
 
 #: Steps of a default run. Measured on the 2-core machine (batch 16, 1024 points, torch's 2
 #: threads): 0.46-0.54 s a step while the other core is mostly free (512 points cost nearly as
@@ -89,6 +91,11 @@ class TrainConfig:
             raise BadInputError("training config: need lr > 0, noise >= 0, seed >= 0, checkpoint_every >= 0")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise BadInputError(f"training config: time_limit_s must be > 0 or None, got {self.time_limit_s}")
+        # Unknown loss or network fields fail here, before minutes of data generation.
+        if not (isinstance(self.loss, dict) and isinstance(self.net, dict)):
+            raise BadInputError("training config: loss and net must be JSON objects of field overrides")
+        LossConfig.from_dict(self.loss)
+        NetConfig.for_category(self.category, **self.net)
 
     def lr_at(self, step: int) -> float:
         """The learning rate of step ``step`` (0-based)."""

@@ -135,3 +135,27 @@ def test_failed_write_leaves_no_partial_file(cli, tmp_path, icp_laptop, laptop_t
     out = tmp_path / "no_such_dir" / "out.json"
     line = one_line(cli("predict", scan, "--model", icp_laptop, "--method", "icp", "--out", out))
     assert "no_such_dir" in line and not out.exists()
+
+
+@pytest.mark.parametrize("config, problem", [
+    ("{not json", "neither a file nor a JSON object"),
+    ("[1, 2]", "expected a JSON object"),
+    ('{"seed": 3}', "give seed with --seed"),
+    ('{"loss": {"w_regX": 1}}', "w_regX"),
+    ('{"net": {"widths": 3}}', "widths"),
+    ('{"batch_size": 0}', "batch_size"),
+])
+def test_bad_training_config_fails_before_any_work(cli, tmp_path, config, problem):
+    out = tmp_path / "m.pt"
+    run = cli("train", "--category", "laptop", "--config", config, "--out", out, cwd=tmp_path)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and problem in lines[0], run.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_training_config_file_is_named(cli, tmp_path):
+    config = write(tmp_path, "train.json", '{"loss": ')
+    run = cli("train", "--category", "laptop", "--config", config, "--out", tmp_path / "m.pt")
+    assert run.returncode == 2, run.stderr
+    assert run.stderr.strip().startswith(f"error: {config}: --config: not valid JSON"), run.stderr

@@ -224,8 +224,10 @@ def test_the_train_command_under_torchrun_writes_a_model_and_resumes(laptop_test
 
     bin_dir = Path(sys.executable).parent
     out = tmp_path / "laptop.pt"
+    config = tmp_path / "config.json"
+    config.write_text('{"loss": {"w_regS": 100}, "net": {"part_centre_logits": true}, "num_points": 512}')
     common = ["--category", "laptop", "--data", str(laptop_test_dir), "--batch", "2", "--out", str(out),
-              "--threads", "1", "--checkpoint-every", "1"]
+              "--threads", "1", "--checkpoint-every", "1", "--config", str(config)]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     run = subprocess.run([str(bin_dir / "torchrun"), "--nproc_per_node", "2", "--master_port", str(_free_port()),
                           str(bin_dir / "opalign"), "train", "--iterations", "2", *common],
@@ -233,6 +235,9 @@ def test_the_train_command_under_torchrun_writes_a_model_and_resumes(laptop_test
     assert run.returncode == 0, run.stderr[-2000:]
     first = OPAlignMethod.load(str(out))
     assert first.record["steps"] == 2 and first.record["processes"] == 2
+    saved = first.record["config"]
+    assert saved["loss"] == {"w_regS": 100} and saved["num_points"] == 512 and saved["batch_size"] == 2
+    assert first.net_.config.part_centre_logits is True
     assert (tmp_path / "laptop.pt.train").exists()
     again = subprocess.run([str(bin_dir / "opalign"), "train", "--iterations", "3", "--resume", *common],
                            capture_output=True, text=True, env=env, timeout=600)
