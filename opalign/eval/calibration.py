@@ -158,10 +158,12 @@ def instance_offsets(
     return R_off, t_off
 
 
-def _ransac_part(R_off, t_off, rng, iterations, sample_size, angle_thresh_deg, dist_thresh):
+def _ransac_part(R_off, t_off, rng, iterations, sample_size, angle_thresh_deg, dist_thresh, counted=None):
+    """The inliers (S,) bool of the best hypothesis; ``counted`` (S,) bool: the instances whose
+    agreement scores a hypothesis (None: all)."""
     S = R_off.shape[0]
     k = min(sample_size, S)
-    best = np.zeros(S, dtype=bool)
+    best, best_score = np.zeros(S, dtype=bool), 0
     for _ in range(iterations):
         sample = rng.choice(S, size=k, replace=False)
         R_hat = chordal_mean(R_off[sample])
@@ -169,8 +171,9 @@ def _ransac_part(R_off, t_off, rng, iterations, sample_size, angle_thresh_deg, d
         inliers = (rotation_error_deg(R_off, R_hat) <= angle_thresh_deg) & (
             np.linalg.norm(t_off - t_hat, axis=-1) <= dist_thresh
         )
-        if inliers.sum() > best.sum():
-            best = inliers
+        score = int(inliers.sum() if counted is None else (inliers & counted).sum())
+        if score > best_score:
+            best, best_score = inliers, score
     return best
 
 
@@ -203,6 +206,13 @@ def calibrate_parts(
     instance offsets (:func:`instance_offsets`); the largest inlier set (first found among ties)
     is refitted the same way. A part whose best set is empty (every instance disagrees with every
     hypothesis) is fitted on all instances with a warning.
+
+    The parts' fits are linked through one reference, the part with the largest consensus: the
+    other parts' hypotheses are scored by the reference's inliers they agree with. A scan whose
+    whole frame is turned (by a box's 180-degree symmetry, say) is wrong for all its parts at
+    once, and a part whose offsets spread (a lid at many opening states) could otherwise settle
+    on the turned scans' mode while the reference settles on the right one. A hypothesis's
+    inliers are still all the instances within the thresholds.
     """
     if iterations < 1 or sample_size < 1:
         raise BadInputError(
@@ -216,10 +226,14 @@ def calibrate_parts(
     R_fit = np.empty((P, 3, 3))
     t_fit = np.empty((P, 3))
     fraction = np.empty(P)
+    found = [_ransac_part(R_off[:, p], t_off[:, p], rng, iterations, sample_size, angle_thresh_deg,
+                          dist_thresh) for p in range(P)]
+    reference = int(np.argmax([f.sum() for f in found]))
     for p in range(P):
-        inliers = _ransac_part(
-            R_off[:, p], t_off[:, p], rng, iterations, sample_size, angle_thresh_deg, dist_thresh
-        )
+        inliers = found[p]
+        if p != reference and found[reference].any():
+            inliers = _ransac_part(R_off[:, p], t_off[:, p], rng, iterations, sample_size,
+                                   angle_thresh_deg, dist_thresh, counted=found[reference])
         fraction[p] = inliers.mean()
         if not inliers.any():
             warnings.warn(

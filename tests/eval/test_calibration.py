@@ -154,6 +154,34 @@ def test_recovers_planted_pose_from_noisy_outlier_laden_instances(seed):
     assert np.all(np.linalg.norm(cal.t_rec_canon - t_c, axis=1) < 0.008)
 
 
+def test_a_turned_frame_is_an_outlier_for_every_part():
+    """Some scans' whole frame is turned 180 degrees (a box's symmetry). The base part's offsets
+    agree tightly otherwise; the lid's spread over 50 degrees (opening states), except on the
+    turned scans, where they happen to agree. Fitted alone, the lid takes the turned mode (40 % of
+    the scans within 10 degrees, against about a quarter of the spread ones); linked to the base,
+    it takes the base's mode, somewhere within the spread."""
+    rng = np.random.default_rng(4)
+    S = 60
+    turned = np.arange(S) < 24
+    R_c = random_rotations((2,), rng)
+    flip = rot([0, 1, 0], np.pi)
+    R_off = np.empty((S, 2, 3, 3))
+    R_off[:, 0] = R_c[0] @ small_rotations((S,), 1.0, rng)
+    R_off[:, 1] = R_c[1] @ Rotation.from_rotvec(
+        np.outer(rng.uniform(-25, 25, S), [1.0, 0, 0]) * np.pi / 180).as_matrix()
+    R_off[turned, 1] = R_c[1] @ small_rotations((int(turned.sum()),), 1.0, rng)
+    R_off[turned] = R_off[turned] @ flip
+    R_pred = random_rotations((S, 2), rng)
+    t = np.zeros((S, 2, 3))
+    R_gt = R_pred @ R_off
+    alone = calibrate_parts(R_pred[:, 1:], t[:, 1:], R_gt[:, 1:], t[:, 1:], seed=0)
+    assert rotation_error_deg(alone.R_rec_canon[0], R_c[1] @ flip) < 3.0
+    linked = calibrate_parts(R_pred, t, R_gt, t, seed=0)
+    assert rotation_error_deg(linked.R_rec_canon[0], R_c[0]) < 1.0
+    assert rotation_error_deg(linked.R_rec_canon[1], R_c[1]) < 26.0
+    assert linked.inlier_fraction[0] == pytest.approx(1 - turned.mean())
+
+
 def test_noise_free_round_trip_is_exact():
     # Non-identity predicted rotations, non-zero offsets, per-instance scales: a composition
     # that forgets to rotate (or rescale) translations between frames fails both checks.
