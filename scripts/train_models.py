@@ -2,14 +2,16 @@
 
     .venv/bin/python scripts/train_models.py [--categories laptop,...] [--work build/opalign_models]
                                              [--iterations N] [--test-scans 100] [--force]
-                                             [--loss JSON] [--net JSON]
+                                             [--loss JSON] [--net JSON] [--recalibrate]
 
 Per category: generate the training scans in memory (seed 0), train, calibrate (the only GT
 use), score on a generated test split, then copy the model to
 opalign/models/opalign/<category>.pt with <category>.json beside it (command, seed, data,
 iterations, wall time, test-split figures). Resumable: a category whose model and record are
 in the package is skipped (unless --force), and an interrupted one continues from its training
-state in the work folder. Progress goes to <work>/train_models.log.
+state in the work folder. Progress goes to <work>/train_models.log. ``--recalibrate`` trains
+nothing: it calibrates the shipped categories' models (kept in the work folder) again with this
+version's calibration and scores them again.
 
 The run has no time budget (``time_limit_s=None``): every category trains its full default
 length, which changes nothing but the length; the record holds the wall time it took.
@@ -55,8 +57,6 @@ def _test_dir(work: Path, category: str, num: int) -> Path:
 
 
 def train_category(category: str, args, log: logging.Logger) -> dict:
-    from opalign.eval.runner import evaluate_dir
-    from opalign.methods.opalign import OPAlignMethod
     from opalign.train.config import TrainConfig
     from opalign.train.loop import train_model
 
@@ -72,8 +72,6 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
     command = " ".join(["python", *sys.argv])
     result = train_model(config, model, resume=resume, progress=_log_progress(category, log),
                          workers=2, record={"command": command}, checkpoint=str(checkpoint))
-    test = _test_dir(work, category, args.test_scans)
-    evaluation = evaluate_dir(OPAlignMethod.load(str(model)), str(test))
     record = {
         "method": "opalign",
         "category": category,
@@ -88,10 +86,50 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
         "steps": result.steps,
         "wall_time_s": {k: round(v, 1) for k, v in result.seconds.items()},
         "config": config.to_dict(),
+    }
+    record = score_and_ship(category, model, result.calibration, record, args)
+    checkpoint.unlink(missing_ok=True)
+    return record
+
+
+def recalibrate_category(category: str, args, log: logging.Logger) -> dict:
+    """Calibrate the trained model of the work folder again with this version's calibration
+    (the same training scans, regenerated from its config), then score and ship it."""
+    from opalign.methods.opalign import OPAlignMethod
+    from opalign.train.calibrate import calibrate_net
+    from opalign.train.config import TrainConfig
+    from opalign.train.data import build_training_set, data_source, generated_scans, reduce_scan
+    from opalign.train.loop import PREDICT_SEED
+
+    model = Path(args.work) / f"{category}.pt"
+    record = json.loads((Path(args.out) / f"{category}.json").read_text())
+    method = OPAlignMethod.load(str(model))
+    config = TrainConfig.from_dict(method.record_["config"])
+    reduced = [reduce_scan(scan, index, config) for index, scan in generated_scans(config)]
+    data = build_training_set(reduced, config, data_source(config, None))
+    start = time.perf_counter()
+    calibration = calibrate_net(method.net_, data.calibration, category, config.num_points, PREDICT_SEED)
+    method.calibration_ = calibration
+    method.save(str(model))
+    log.info("%s: recalibrated in %.0f s: %s", category, time.perf_counter() - start, calibration.parts)
+    record["recalibrated"] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv])}
+    return score_and_ship(category, model, calibration, record, args)
+
+
+def score_and_ship(category: str, model: Path, calibration, record: dict, args) -> dict:
+    """Score ``model`` on the generated test split, then copy it and its record (``record`` plus
+    the figures) into the package, each atomically."""
+    from opalign.eval.runner import evaluate_dir
+    from opalign.methods.opalign import OPAlignMethod
+
+    test = _test_dir(Path(args.work), category, args.test_scans)
+    evaluation = evaluate_dir(OPAlignMethod.load(str(model)), str(test))
+    record = {
+        **record,
         "test": {"data": f"opalign generate --category {category} --num {args.test_scans} --seed 0 "
                          f"--split test", **evaluation.summary},
-        "calibration_direction_error_deg": [float(v) for v in result.calibration.direction_error_deg],
-        "calibration_inlier_fraction": [float(v) for v in result.calibration.parts.inlier_fraction],
+        "calibration_direction_error_deg": [float(v) for v in calibration.direction_error_deg],
+        "calibration_inlier_fraction": [float(v) for v in calibration.parts.inlier_fraction],
     }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -101,7 +139,6 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
     tmp_json = out / f".{category}.json.tmp"
     tmp_json.write_text(json.dumps(record, indent=2, default=float) + "\n")
     os.replace(tmp_json, out / f"{category}.json")
-    checkpoint.unlink(missing_ok=True)
     return record
 
 
@@ -113,6 +150,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, help="override the default training length")
     parser.add_argument("--test-scans", type=int, default=100, help="generated test scans scored per category")
     parser.add_argument("--force", action="store_true", help="retrain categories already shipped")
+    parser.add_argument("--recalibrate", action="store_true",
+                        help="calibrate and score the shipped categories' trained models again, no training")
     parser.add_argument("--loss", default="{}", help="JSON object of LossConfig overrides")
     parser.add_argument("--net", default="{}", help="JSON object of NetConfig overrides")
     parser.add_argument("--out", default=str(OUT), help="where the models go (default: inside the package)")
@@ -127,7 +166,12 @@ def main() -> None:
         if category not in CATEGORIES:
             parser.error(f"unknown category {category!r}")
         out = Path(args.out)
-        if not args.force and (out / f"{category}.pt").exists() and (out / f"{category}.json").exists():
+        shipped = (out / f"{category}.pt").exists() and (out / f"{category}.json").exists()
+        if args.recalibrate:
+            if shipped:
+                recalibrate_category(category, args, log)
+            continue
+        if not args.force and shipped:
             log.info("%s: shipped already, skipped (--force retrains)", category)
             continue
         start = time.perf_counter()
