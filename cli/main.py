@@ -158,8 +158,8 @@ def _config_fields(text: str) -> dict:
 @click.option("--threads", type=int, help="Torch CPU threads per process (default: torch's).")
 @click.option("--config", "config_json", metavar="JSON|FILE",
               help="Training config fields as a JSON object, inline or in a file, e.g. "
-                   "'{\"loss\": {\"w_regS\": 100}, \"net\": {\"part_centre_logits\": true}}'; "
-                   "the options above win over it.")
+                   "'{\"loss\": {\"off\": [\"regJ\"]}, \"lr\": 1e-4}'; its loss and net fields are "
+                   "merged into the default recipe's; the options above win over it.")
 @handle_errors
 def train(category, data, iterations, batch, seed, device, out, resume, checkpoint_every, time_limit,
           workers, threads, config_json):
@@ -189,7 +189,11 @@ def train(category, data, iterations, batch, seed, device, out, resume, checkpoi
         import torch
 
         torch.set_num_threads(threads)
-    config = TrainConfig(category).replace(**changes)
+    default = TrainConfig(category)
+    for key in ("loss", "net"):
+        if isinstance(changes.get(key), dict):
+            changes[key] = {**getattr(default, key), **changes[key]}
+    config = default.replace(**changes)
     out = out or f"{category}.pt"
     rank = int(os.environ.get("RANK", "0"))
     bars = {}

@@ -61,10 +61,11 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
     from opalign.train.loop import train_model
 
     work = Path(args.work)
-    config = TrainConfig(category, time_limit_s=None, loss=json.loads(args.loss), net=json.loads(args.net))
+    config = TrainConfig(category, time_limit_s=None)
+    overrides = {k: json.loads(v) for k, v in (("loss", args.loss), ("net", args.net)) if v is not None}
+    config = config.replace(**{k: {**getattr(config, k), **v} for k, v in overrides.items()})
     if args.iterations:
         config = config.replace(iterations=args.iterations)
-    overrides = {k: v for k, v in (("loss", config.loss), ("net", config.net)) if v}
     model = work / f"{category}.pt"
     checkpoint = work / f"{category}.pt.train"
     resume = checkpoint.exists()
@@ -152,8 +153,8 @@ def main() -> None:
     parser.add_argument("--force", action="store_true", help="retrain categories already shipped")
     parser.add_argument("--recalibrate", action="store_true",
                         help="calibrate and score the shipped categories' trained models again, no training")
-    parser.add_argument("--loss", default="{}", help="JSON object of LossConfig overrides")
-    parser.add_argument("--net", default="{}", help="JSON object of NetConfig overrides")
+    parser.add_argument("--loss", help="JSON object of LossConfig fields, merged into the default recipe's")
+    parser.add_argument("--net", help="JSON object of NetConfig fields, merged into the default recipe's")
     parser.add_argument("--out", default=str(OUT), help="where the models go (default: inside the package)")
     args = parser.parse_args()
     work = Path(args.work)

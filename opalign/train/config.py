@@ -23,6 +23,16 @@ from .losses import LossConfig
 #: 1 s a step when other jobs share the cores) so the run still fits its 45 minutes.
 DEFAULT_ITERATIONS = 4000
 
+#: The default recipe's two departures from the paper, each measured on suitcases with
+#: scripts/diagnose_training.py (docs/diagnostics/): 10 times the paper's L_regS weight (our
+#: plain-distance L_regS pulls about 6 times less near zero than the authors' saturating form;
+#: with the paper's weight the object frame's spread across instances wanders at 32-87 degrees,
+#: with this one it falls to 16 degrees by step 500), and segmentation logits centred per cloud
+#: (without, every cloud collapses into one part within 100 steps of the part terms). The loss
+#: and network records themselves (LossConfig, NetConfig) keep the paper's values as defaults.
+RECIPE_LOSS = {"w_regS": 100.0}
+RECIPE_NET = {"part_centre_logits": True}
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -51,7 +61,9 @@ class TrainConfig:
     calibration_scans: the calibration reads the training scans numbered below this (those
                      with GT).
     net / loss:      overrides of :class:`opalign.nn.NetConfig` and
-                     :class:`opalign.train.LossConfig` fields (plain JSON values).
+                     :class:`opalign.train.LossConfig` fields (plain JSON values); by default
+                     the recipe's (:data:`RECIPE_NET`, :data:`RECIPE_LOSS`); ``{}`` trains with
+                     the paper's values throughout.
     """
 
     category: str
@@ -68,8 +80,8 @@ class TrainConfig:
     checkpoint_every: int = 100
     time_limit_s: float | None = 40 * 60.0
     calibration_scans: int = 200
-    net: dict = field(default_factory=dict)
-    loss: dict = field(default_factory=dict)
+    net: dict = field(default_factory=lambda: dict(RECIPE_NET))
+    loss: dict = field(default_factory=lambda: dict(RECIPE_LOSS))
 
     def __post_init__(self):
         get_category(self.category)
@@ -121,4 +133,4 @@ class TrainConfig:
         return sorted(k for k in mine if k not in free and mine[k] != theirs[k])
 
 
-__all__ = ["DEFAULT_ITERATIONS", "TrainConfig"]
+__all__ = ["DEFAULT_ITERATIONS", "RECIPE_LOSS", "RECIPE_NET", "TrainConfig"]

@@ -9,7 +9,7 @@ import torch
 
 from opalign.errors import BadInputError
 from opalign.train import calibrate as calibrate_module
-from opalign.train.config import TrainConfig
+from opalign.train.config import RECIPE_LOSS, RECIPE_NET, TrainConfig
 from opalign.train.data import build_training_set, reduce_scan, step_batch, step_draws
 from opalign.train.loop import train, train_on_set
 
@@ -225,7 +225,7 @@ def test_the_train_command_under_torchrun_writes_a_model_and_resumes(laptop_test
     bin_dir = Path(sys.executable).parent
     out = tmp_path / "laptop.pt"
     config = tmp_path / "config.json"
-    config.write_text('{"loss": {"w_regS": 100}, "net": {"part_centre_logits": true}, "num_points": 512}')
+    config.write_text('{"loss": {"off": ["regJ"]}, "net": {"part_hidden": 16}, "num_points": 512}')
     common = ["--category", "laptop", "--data", str(laptop_test_dir), "--batch", "2", "--out", str(out),
               "--threads", "1", "--checkpoint-every", "1", "--config", str(config)]
     env = dict(os.environ, OMP_NUM_THREADS="1")
@@ -236,8 +236,10 @@ def test_the_train_command_under_torchrun_writes_a_model_and_resumes(laptop_test
     first = OPAlignMethod.load(str(out))
     assert first.record["steps"] == 2 and first.record["processes"] == 2
     saved = first.record["config"]
-    assert saved["loss"] == {"w_regS": 100} and saved["num_points"] == 512 and saved["batch_size"] == 2
-    assert first.net_.config.part_centre_logits is True
+    # --config's loss and net fields join the default recipe's; the options win over the rest.
+    assert saved["loss"] == {**RECIPE_LOSS, "off": ["regJ"]} and saved["net"] == {**RECIPE_NET, "part_hidden": 16}
+    assert saved["num_points"] == 512 and saved["batch_size"] == 2
+    assert first.net_.config.part_centre_logits is True and first.net_.config.part_hidden == 16
     assert (tmp_path / "laptop.pt.train").exists()
     again = subprocess.run([str(bin_dir / "opalign"), "train", "--iterations", "3", "--resume", *common],
                            capture_output=True, text=True, env=env, timeout=600)
