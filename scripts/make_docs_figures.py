@@ -1,13 +1,14 @@
 """Make the pictures in docs/: a prediction drawn by ``opalign.viz.plot_prediction``.
 
-    .venv/bin/python scripts/make_docs_figures.py [--source icp|ground-truth] [--out docs/img]
+    .venv/bin/python scripts/make_docs_figures.py [--source opalign|icp|ground-truth] [--out docs/img]
 
 One synthetic test scan (``opalign.data.generate``, fixed seed and index) is predicted and
 drawn to ``<out>/prediction_example.png``, the same picture as ``opalign predict --plot``:
 
-- ``--source icp`` (the default): the ICP baseline fitted on synthetic training scans of the
-  same category predicts the scan, every object point (outliers included) as the method sees
-  it;
+- ``--source opalign`` (the default): the shipped opalign model of the category predicts the
+  scan, every object point (outliers included) as the method sees it;
+- ``--source icp``: the ICP baseline fitted on synthetic training scans of the same category,
+  likewise;
 - ``--source ground-truth``: the scan's own ground truth turned into a prediction (its
   background outliers left out, as they have no part), for when no method is available; the
   figure title says so.
@@ -68,16 +69,25 @@ def icp_prediction(scan: Scan, folder: Path) -> tuple[np.ndarray, Prediction]:
     return scan.points, method.predict(scan.points)
 
 
+def opalign_prediction(scan: Scan) -> tuple[np.ndarray, Prediction]:
+    from opalign.methods.registry import load_model
+
+    return scan.points, load_model("opalign", CATEGORY).predict(scan.points)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--source", choices=("icp", "ground-truth"), default="icp")
+    parser.add_argument("--source", choices=("opalign", "icp", "ground-truth"), default="opalign")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         record = generate_scan(CATEGORY, SCAN_INDEX, instances=TEST_INSTANCES, seed=SEED, split="test")
         scan = _as_scan(record, folder, "test.npz")
-        if args.source == "icp":
+        if args.source == "opalign":
+            points, prediction = opalign_prediction(scan)
+            title = f"{CATEGORY}: the shipped opalign model's prediction on a synthetic test scan"
+        elif args.source == "icp":
             points, prediction = icp_prediction(scan, folder)
             title = f"{CATEGORY}: ICP baseline prediction on a synthetic test scan ({TRAIN_SCANS} training scans)"
         else:
