@@ -1,7 +1,7 @@
 """Evaluate methods on the synthetic test split of every category and write docs/results.md.
 
     .venv/bin/python scripts/write_results.py [--methods icp] [--num 200] [--data /tmp/opalign-test]
-                                              [--ablation CATEGORY] [--ablation-iterations 400]
+                                              [--ablation CATEGORY] [--ablation-iterations 800]
 
 For each category it generates the test split once (`opalign generate ... --split test`), runs
 `opalign evaluate --method M --model <category>` on it with the shipped model, keeps each
@@ -10,8 +10,9 @@ that made them. Already evaluated (method, category) pairs are reused unless --f
 
 ``--ablation C`` adds the paper's Table 4 on category C: `opalign train` with the shipped C
 model's loss and network settings, once in full and once with each regulariser switched off
-(L_regS, L_regD, L_regW, L_regJ), all with the same shorter length so that only the switched
-term differs, each scored on the same test split. Trained variants are reused unless --force.
+(L_regS, L_regD, L_regW, L_regJ), all with the same length (``--ablation-iterations``) so that
+only the switched term differs, each scored on the same test split. At the shipped model's own
+length the full row is the shipped model. Trained variants are reused unless --force.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def main() -> None:
     parser.add_argument("--categories", default=",".join(CATEGORIES))
     parser.add_argument("--force", action="store_true")
     parser.add_argument("--ablation", metavar="CATEGORY", help="also train and score Table 4 on this category")
-    parser.add_argument("--ablation-iterations", type=int, default=400)
+    parser.add_argument("--ablation-iterations", type=int, default=800)
     args = parser.parse_args()
     data = Path(args.data)
     summaries: dict[str, list[dict]] = {}
@@ -91,11 +92,16 @@ def run_ablation(args, data: Path, commands: list[str]) -> list[dict]:
         train = [str(BIN), "train", "--category", category, "--iterations", str(args.ablation_iterations),
                  "--seed", str(shipped["seed"]), "--time-limit", "0", "--config", json.dumps(config),
                  "--out", str(model)]
+        # The full recipe at the shipped length is the shipped model: it is scored, not retrained.
+        reuse = not off and shipped["iterations"] == args.ablation_iterations
+        if reuse:
+            model = ROOT / "opalign" / "models" / "opalign" / f"{category}.pt"
         out = data / "eval" / "ablation" / category / name
         score = [str(BIN), "evaluate", "--model", str(model), "--data", str(split_dir), "--method", "opalign",
                  "--out", str(out)]
-        commands += [shlex.join(["opalign", *train[1:]]), shlex.join(["opalign", *score[1:]])]
-        if args.force or not model.exists():
+        commands += [shipped["equivalent_cli"] if reuse else shlex.join(["opalign", *train[1:]]),
+                     shlex.join(["opalign", *score[1:]])]
+        if not reuse and (args.force or not model.exists()):
             model.parent.mkdir(parents=True, exist_ok=True)
             run(train)
         if args.force or not (out / "summary.json").exists():
