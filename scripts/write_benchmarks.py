@@ -46,9 +46,7 @@ Median of 30 runs; ratio = peer time / opalign time (above 1: opalign is faster)
 
 ## Prediction (`opalign bench predict`)
 
-Suitcase models (shipped; for opalign, while none ships, a network of the shipped size trained
-for one step, which times the network but predicts nothing useful), 1024-point clouds of 10
-generated test scans x 3, model loaded, one method after the other in one process; peak memory
+The shipped suitcase models, 1024-point clouds of 10 generated test scans x 3, model loaded, one method after the other in one process; peak memory
 of a whole `opalign predict` process on the sample scan.
 
 {predict}

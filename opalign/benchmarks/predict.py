@@ -5,10 +5,7 @@ clouds of generated test scans go to each method in turn. Peak memory is that of
 ``opalign predict`` process on the shipped sample scan (the resident set at its peak,
 interpreter and libraries included), read from the child's resource usage.
 
-Each method's shipped model of the category is used. Where the opalign method has none, a
-model of the same network trained for one step stands in: its speed and memory are the
-architecture's (the weights change neither the work of the network nor the sizes), and the
-row says so. Its predictions are meaningless.
+Each method's shipped model of the category is used.
 """
 
 from __future__ import annotations
@@ -63,36 +60,15 @@ def _peak_rss_mib(method: str, category: str, model: str) -> float:
     return peak_kib / 1024.0  # Linux reports KiB
 
 
-def timing_model(category: str, path: str, seed: int = 0) -> str:
-    """Write an opalign model of the default network trained for one step (on 4 generated
-    scans) to ``path``, for timing only (module docstring); returns ``path``."""
-    from ..data.generate import generate_scans
-    from ..data.io import scan_from_arrays
-    from ..methods.opalign import OPAlignMethod
-    from ..train.config import TrainConfig
-
-    scans = [scan_from_arrays(r) for r in generate_scans(category, 4, seed=seed, split="train", instances=2)]
-    config = TrainConfig(category, iterations=1, batch_size=2, num_scans=4, num_instances=2,
-                         calibration_scans=4, checkpoint_every=0, seed=seed)
-    OPAlignMethod(category, config=config).fit(scans).save(path)
-    return path
-
-
 def run_predict_bench(category: str = "suitcase", num_scans: int = 10, num_points: int = 1024,
                       repeats: int = 3, seed: int = 0) -> list[dict]:
-    """One row per method (its shipped ``category`` model, or for opalign without one the
-    one-step timing model): median latency (ms), throughput (predictions per second,
-    sequential, model loaded), peak process memory (MiB), and which model ran."""
+    """One row per method with a shipped ``category`` model: median latency (ms), throughput
+    (predictions per second, sequential, model loaded), peak process memory (MiB)."""
     from ..methods.registry import shipped_models
 
     clouds = _clouds(category, num_scans, num_points, seed)
-    with tempfile.TemporaryDirectory() as tmp:
-        models = [(method, category, "shipped") for method, model_category, _ in shipped_models()
-                  if model_category == category]
-        if not any(method == "opalign" for method, _, _ in models):
-            models.append(("opalign", timing_model(category, os.path.join(tmp, "opalign.pt"), seed),
-                           "1 training step (timing only)"))
-        return [_measure(method, model, kind, clouds, category, repeats) for method, model, kind in models]
+    return [_measure(method, category, "shipped", clouds, category, repeats)
+            for method, model_category, _ in shipped_models() if model_category == category]
 
 
 def _measure(method: str, model: str, kind: str, clouds: list[np.ndarray], category: str, repeats: int) -> dict:

@@ -6,7 +6,6 @@ import math
 import numpy as np
 
 from opalign.benchmarks.predict import format_predict_table, run_predict_bench
-from opalign.methods.registry import shipped_models
 
 
 def test_predict_bench_measures_both_methods_in_one_run():
@@ -18,9 +17,7 @@ def test_predict_bench_measures_both_methods_in_one_run():
     del ballast
     by_method = {r["method"]: r for r in rows}
     assert set(by_method) == {"icp", "opalign"}
-    assert by_method["icp"]["model"] == "shipped"
-    opalign_shipped = any(m == "opalign" and c == "suitcase" for m, c, _ in shipped_models())
-    assert by_method["opalign"]["model"] == ("shipped" if opalign_shipped else "1 training step (timing only)")
+    assert by_method["icp"]["model"] == by_method["opalign"]["model"] == "shipped"
     for r in rows:
         assert r["predictions"] == 2 and r["num_points"] == 1024 and r["category"] == "suitcase"
         for key in ("median_ms", "per_second", "peak_rss_mib"):
