@@ -46,8 +46,9 @@ Median of 30 runs; ratio = peer time / opalign time (above 1: opalign is faster)
 
 ## Prediction (`opalign bench predict`)
 
-The shipped suitcase models, 1024-point clouds of 10 generated test scans x 3, model loaded, one method after the other in one process; peak memory
-of a whole `opalign predict` process on the sample scan.
+The shipped suitcase models, 1024-point clouds of 10 generated test scans x 3, model loaded,
+one method after the other in one process; peak memory of a whole `opalign predict` process on
+the sample scan.
 
 {predict}
 
