@@ -13,6 +13,9 @@ and two states (one per side, -90 to 90 degrees in 7.5-degree steps) each point 
 to the side whose rotated copy lies nearer the target; the cost is the mean of those nearest
 distances. A hinge search scored this way can only work if the GT line with its best states
 costs clearly less than no motion and than every other line, and splits the scan into its parts.
+
+``--refine`` first moves X_o by a rigid point-to-point ICP onto the target (Open3D), to tell
+whether the central lines win only by correcting a coarse object-level fit.
 """
 
 from __future__ import annotations
@@ -69,6 +72,21 @@ def best_split(res: np.ndarray) -> tuple[float, np.ndarray]:
     return float(cost[base, child]), (res[child] < res[base]).astype(np.int64)
 
 
+def refine_rigid(points: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R (3, 3), t (3,)) of the rigid ICP fit of points (N, 3) onto target (M, 3)."""
+    import open3d as o3d
+
+    def cloud(a):
+        return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(a))
+
+    fit = o3d.pipelines.registration.registration_icp(
+        cloud(points), cloud(target), 0.2, np.eye(4),
+        o3d.pipelines.registration.TransformationEstimationPointToPoint(),
+        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=50))
+    T = np.asarray(fit.transformation)
+    return T[:3, :3], T[:3, 3]
+
+
 def iou(labels: np.ndarray, gt: np.ndarray) -> float:
     perm = best_permutation(labels, gt, 2)
     return float(part_ious(np.argsort(perm)[labels], gt, 2).mean())
@@ -80,6 +98,7 @@ def main(argv=None) -> int:
     parser.add_argument("--data", required=True, help="folder of generated test scans (searched recursively)")
     parser.add_argument("--scans", type=int, default=24)
     parser.add_argument("--target", choices=["recon", "template"], default="recon")
+    parser.add_argument("--refine", action="store_true", help="rigid ICP of X_o onto the target first")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -104,6 +123,9 @@ def main(argv=None) -> int:
         gt_pivot = R_o @ (norm.pivot_to_norm(scan.gt.joint_pivots[0]) - out.centroid[0].double().numpy()) + t_o
         gt_dir = R_o @ scan.gt.joint_directions[0]
         gt_labels = scan.gt.labels[idx]
+        if args.refine:  # the GT hinge moves with the points
+            R, t = refine_rigid(x_o, target)
+            x_o, gt_pivot, gt_dir = x_o @ R.T + t, R @ gt_pivot + t, R @ gt_dir
         tree = cKDTree(target)
         found = [best_split(residuals(x_o, tree, p, d)) for _, p, d in lines]
         costs = np.array([c for c, _ in found])
@@ -118,7 +140,7 @@ def main(argv=None) -> int:
     text = "\n".join([
         f"`{shlex.join(['python', 'scripts/probe_part_search.py', *(sys.argv[1:] if argv is None else argv)])}`",
         "",
-        f"{len(files)} scans, target {args.target}. Mean cost (mean nearest distance, normalised units):",
+        f"{len(files)} scans, target {args.target}{', X_o refined by rigid ICP' if args.refine else ''}. Mean cost (mean nearest distance, normalised units):",
         "",
         "| no motion | best line per scan | GT hinge | IoU best line | IoU GT hinge | best line's direction error deg (median) |",
         "|---:|---:|---:|---:|---:|---:|",
