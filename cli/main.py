@@ -125,13 +125,13 @@ def evaluate(model, data, method, out):
 def _config_fields(text: str) -> dict:
     """The TrainConfig fields of ``--config``: a JSON object given inline or as a file's path."""
     import json
-    import os
+    from pathlib import Path
 
     from opalign.errors import BadInputError
 
-    source = text if os.path.isfile(text) else None
+    source = text if Path(text).is_file() else None
     try:
-        fields = json.loads(open(text, encoding="utf-8").read() if source else text)
+        fields = json.loads(Path(text).read_text(encoding="utf-8") if source else text)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         what = "not valid JSON" if source else "neither a file nor a JSON object"
         raise BadInputError(f"--config: {what} ({err})", source) from None
@@ -189,11 +189,7 @@ def train(category, data, iterations, batch, seed, device, out, resume, checkpoi
         import torch
 
         torch.set_num_threads(threads)
-    default = TrainConfig(category)
-    for key in ("loss", "net"):
-        if isinstance(changes.get(key), dict):
-            changes[key] = {**getattr(default, key), **changes[key]}
-    config = default.replace(**changes)
+    config = TrainConfig(category).merged(**changes)
     out = out or f"{category}.pt"
     rank = int(os.environ.get("RANK", "0"))
     bars = {}

@@ -47,12 +47,11 @@ import torch
 from opalign.categories import get_category
 
 from opalign.data.normalise import MEAN_RADIUS, Normalisation, sample_indices
-from opalign.eval.metrics import (best_permutation, direction_error_deg, part_ious, pivot_error,
-                                  rotation_error_deg)
+from opalign.eval.metrics import direction_error_deg, matched_part_ious, pivot_error, rotation_error_deg
 from opalign.kernels import chordal_mean
 from opalign.train.config import TrainConfig
-from opalign.train.data import build_training_set, data_source, generated_scans, reduce_scan, step_draws
-from opalign.train.loop import train_on_set
+from opalign.train.data import step_draws
+from opalign.train.loop import load_training_set, train_on_set
 from opalign.train.losses import LossConfig, loss_terms
 
 _FLIPS = np.stack([np.diag(v) for v in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])]).astype(np.float64)
@@ -159,10 +158,7 @@ class Watcher:
         net.train()
         seg = out.part_x.seg.numpy()
         predicted = seg.argmax(-1)
-        ious = []
-        for pred, gt in zip(predicted, self.labels):
-            perm = best_permutation(pred, gt, self.num_parts)
-            ious.append(part_ious(np.argsort(perm)[pred], gt, self.num_parts))
+        ious = [matched_part_ious(pred, gt, self.num_parts)[1] for pred, gt in zip(predicted, self.labels)]
         relative = (out.part_x.states[..., 1] - out.part_x.states[..., 0]).numpy()
         corr = [float(np.corrcoef(relative[:, j], self.states[:, j])[0, 1]) if relative[:, j].std() > 0 else 0.0
                 for j in range(self.states.shape[1])]
@@ -225,8 +221,7 @@ def main(argv=None) -> int:
                          checkpoint_every=0, time_limit_s=None,
                          calibration_scans=args.scans if args.oracle_axis else 24,
                          loss=json.loads(args.loss), net=json.loads(args.net))
-    reduced = [reduce_scan(scan, index, config) for index, scan in generated_scans(config)]
-    data = build_training_set(reduced, config, data_source(config, None))
+    data = load_training_set(config)
 
     oracle = None
     if args.oracle_axis:

@@ -34,7 +34,7 @@ import opalign  # noqa: F401  (first: it sets the OpenMP wait policy torch reads
 import torch
 from opalign.data.io import read_scan
 from opalign.data.normalise import Normalisation, sample_indices
-from opalign.eval.metrics import best_permutation, direction_error_deg, part_ious
+from opalign.eval.metrics import direction_error_deg, matched_part_ious
 from opalign.methods.opalign import OPAlignMethod
 
 STATES = np.radians(np.arange(-90.0, 90.1, 7.5))
@@ -87,11 +87,6 @@ def refine_rigid(points: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np
     return T[:3, :3], T[:3, 3]
 
 
-def iou(labels: np.ndarray, gt: np.ndarray) -> float:
-    perm = best_permutation(labels, gt, 2)
-    return float(part_ious(np.argsort(perm)[labels], gt, 2).mean())
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", required=True)
@@ -133,7 +128,8 @@ def main(argv=None) -> int:
         best = int(costs.argmin())
         gt_cost, gt_split = best_split(residuals(x_o, tree, gt_pivot, gt_dir / np.linalg.norm(gt_dir)))
         rows.append({"none": float(tree.query(x_o)[0].mean()), "best": costs[best], "gt": gt_cost,
-                     "best_iou": iou(found[best][1], gt_labels), "gt_iou": iou(gt_split, gt_labels),
+                     "best_iou": float(matched_part_ious(found[best][1], gt_labels, 2)[1].mean()),
+                     "gt_iou": float(matched_part_ious(gt_split, gt_labels, 2)[1].mean()),
                      "best_dir": float(direction_error_deg(lines[best][2][None], gt_dir[None])[0])})
     mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     ranked = sorted(zip(line_costs / len(files), (name for name, _, _ in lines)))

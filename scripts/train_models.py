@@ -61,9 +61,8 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
     from opalign.train.loop import train_model
 
     work = Path(args.work)
-    config = TrainConfig(category, time_limit_s=None)
     overrides = {k: json.loads(v) for k, v in (("loss", args.loss), ("net", args.net)) if v is not None}
-    config = config.replace(**{k: {**getattr(config, k), **v} for k, v in overrides.items()})
+    config = TrainConfig(category, time_limit_s=None).merged(**overrides)
     if args.iterations:
         config = config.replace(iterations=args.iterations)
     model = work / f"{category}.pt"
@@ -99,15 +98,13 @@ def recalibrate_category(category: str, args, log: logging.Logger) -> dict:
     from opalign.methods.opalign import OPAlignMethod
     from opalign.train.calibrate import calibrate_net
     from opalign.train.config import TrainConfig
-    from opalign.train.data import build_training_set, data_source, generated_scans, reduce_scan
-    from opalign.train.loop import PREDICT_SEED
+    from opalign.train.loop import PREDICT_SEED, load_training_set
 
     model = Path(args.work) / f"{category}.pt"
     record = json.loads((Path(args.out) / f"{category}.json").read_text())
     method = OPAlignMethod.load(str(model))
     config = TrainConfig.from_dict(method.record_["config"])
-    reduced = [reduce_scan(scan, index, config) for index, scan in generated_scans(config)]
-    data = build_training_set(reduced, config, data_source(config, None))
+    data = load_training_set(config, workers=2)
     start = time.perf_counter()
     calibration = calibrate_net(method.net_, data.calibration, category, config.num_points, PREDICT_SEED)
     method.calibration_ = calibration

@@ -175,10 +175,23 @@ def best_permutation(
     Tries every permutation of ``0..P-1`` in lexicographic order (identity first) and keeps the
     first one with the largest mean IoU. Inputs as :func:`iou_matrix`.
     """
+    return _best_of(iou_matrix(labels_pred, labels_gt, num_parts))
+
+
+def matched_part_ious(labels_pred: np.ndarray, labels_gt: np.ndarray,
+                      num_parts: int) -> tuple[tuple[int, ...], np.ndarray]:
+    """(:func:`best_permutation`, the IoU (P,) float64 of each GT part with its matched
+    predicted part). Inputs as :func:`iou_matrix`."""
     ious = iou_matrix(labels_pred, labels_gt, num_parts)
-    gt_index = np.arange(num_parts)
+    perm = _best_of(ious)
+    return perm, ious[list(perm), np.arange(num_parts)]
+
+
+def _best_of(ious: np.ndarray) -> tuple[int, ...]:
+    """The first permutation in lexicographic order with the largest mean of ``ious[perm[i], i]``."""
+    gt_index = np.arange(ious.shape[0])
     best, best_mean = None, -np.inf
-    for perm in itertools.permutations(range(num_parts)):
+    for perm in itertools.permutations(range(ious.shape[0])):
         mean = float(ious[list(perm), gt_index].mean())
         if mean > best_mean + _TIE_TOL:
             best, best_mean = perm, mean
@@ -248,9 +261,7 @@ def score_scan(
             "prediction segmentation", f"{labels_gt.shape} like the GT labels", labels_pred.shape
         )
 
-    ious = iou_matrix(labels_pred, labels_gt, num_parts)
-    perm = best_permutation(labels_pred, labels_gt, num_parts)
-    part_iou = ious[list(perm), np.arange(num_parts)]
+    perm, part_iou = matched_part_ious(labels_pred, labels_gt, num_parts)
 
     by_label = {int(p.label): p for p in pred.parts}
     R_pred = np.stack([by_label[perm[i]].rotation for i in range(num_parts)]).astype(np.float64)

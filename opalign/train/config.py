@@ -117,6 +117,14 @@ class TrainConfig:
         check_fields(type(self), changes, "training config")
         return dataclasses.replace(self, **changes)
 
+    def merged(self, **changes) -> "TrainConfig":
+        """:meth:`replace`, except that ``loss`` and ``net`` mappings join this config's own
+        (the recipe's, by default) instead of replacing them."""
+        for key in ("loss", "net"):
+            if isinstance(changes.get(key), dict):
+                changes[key] = {**getattr(self, key), **changes[key]}
+        return self.replace(**changes)
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 

@@ -117,9 +117,11 @@ def _check_run(config: TrainConfig, world: int, checkpoint: str | None, resume: 
         raise BadInputError("no training checkpoint to resume from", checkpoint)
 
 
-def _load_data(config: TrainConfig, data_dir, workers: int, rank: int, world: int,
-               progress: Progress | None) -> TrainingSet:
-    """This process's share of the scans, reduced to pools, gathered across processes."""
+def load_training_set(config: TrainConfig, data_dir: str | os.PathLike | None = None, workers: int = 1,
+                      rank: int = 0, world: int = 1, progress: Progress | None = None) -> TrainingSet:
+    """The training set of ``config``: the scans of ``data_dir``, or generated from the config
+    when None, reduced to pools. In a run of ``world`` processes each reads its share and the
+    shares are gathered, so every process returns the whole set."""
     if data_dir is not None:
         total = count_folder_scans(data_dir)
         shares = folder_scans(data_dir, rank, world)
@@ -194,7 +196,7 @@ def train(config: TrainConfig, data_dir: str | os.PathLike | None = None, checkp
     rank, world, dev, created = _setup_distributed(device)
     try:
         _check_run(config, world, checkpoint, resume)
-        data = _load_data(config, data_dir, workers, rank, world, progress)
+        data = load_training_set(config, data_dir, workers, rank, world, progress)
         return train_on_set(config, data, checkpoint, resume, device, progress, _start=start)
     finally:
         if created:
@@ -362,5 +364,5 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
     }
 
 
-__all__ = ["PREDICT_SEED", "TrainResult", "run_record", "train", "train_model",
+__all__ = ["PREDICT_SEED", "TrainResult", "load_training_set", "run_record", "train", "train_model",
            "train_on_set", "training_checkpoint_path"]

@@ -16,6 +16,7 @@ from opalign.eval.metrics import (
     best_permutation,
     direction_error_deg,
     iou_matrix,
+    matched_part_ious,
     part_ious,
     pivot_error,
     rotation_error_deg,
@@ -226,6 +227,9 @@ def test_best_permutation_maximises_mean_iou(num_parts, n, seed):
     first_best = next(p for p in itertools.permutations(range(num_parts))
                       if scores[p] >= best - 1e-9)
     assert best_permutation(pred, gt, num_parts) == first_best
+    perm, ious = matched_part_ious(pred, gt, num_parts)
+    assert perm == first_best
+    np.testing.assert_allclose(ious, [naive_iou(pred, gt, perm[i], i) for i in range(num_parts)])
 
 
 # ---------------------------------------------------------------- one scan
