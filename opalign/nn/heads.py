@@ -11,7 +11,10 @@ every rotation from its nearest anchor with room to spare (the reference impleme
 degrees leaves 90 % of rotations out of reach of any anchor).
 
 :class:`ReconHead` maps the rotation-invariant feature to the canonical reconstruction
-``Y = Y_base + offset``; Y_base (``template``) is learnable and shared by all instances.
+``Y = Y_base + offset``; Y_base (``template``) is learnable and shared by all instances. With
+``stretch`` > 0 it also gives each instance a bounded symmetric stretch of Y_base about its mean,
+``Y = mu + (Y_base - mu) A^T + offset`` with A = expm(S), S symmetric: the instance's proportions
+are then free, while L_regS (on ``offset`` only) still pins the rest of its shape.
 
 :class:`PartNet` is one PointNet run with the same weights on the object-aligned input X_o and
 on Y (both in the reconstruction frame): per-point segmentation, and per joint a pivot, a unit
@@ -90,20 +93,31 @@ class PoseHead(nn.Module):
 
 
 class ReconHead(nn.Module):
-    """Canonical reconstruction Y (B, M, 3) = template Y_base (M, 3) + MLP(invariant feature).
+    """Y (B, M, 3) = [stretched] Y_base + offset(f_inv); Y_base (M, 3) learnable.
 
     The template starts as a Gaussian blob of standard deviation ``template_std`` (mean radius
     about 0.5 for the default, like a normalised input); :meth:`init_template_` sets it from a
     cloud instead, e.g. a training scan, so that the anchor search has an asymmetric target from
     the first step.
+
+    stretch: bound of each entry of the symmetric log-stretch S (0: no stretch, the paper's
+    form). Why: with L_regS strong enough to keep one object frame, Y cannot follow an
+    instance's proportions, and the part level then spends its two motions on fitting them
+    (two halves of the object turned about a central line) instead of on the joint; a generated
+    suitcase set of one instance segments at IoU 0.8 where 24 instances stay at 0.4
+    (docs/diagnostics). A stretch changes proportions but cannot move one part against another.
     """
 
     def __init__(self, in_dim: int, num_points: int = 1024, hidden: tuple[int, ...] = (256, 256),
-                 template_std: float = 0.32):
+                 template_std: float = 0.32, stretch: float = 0.0):
         super().__init__()
+        if not stretch >= 0.0:
+            raise BadInputError(f"ReconHead: stretch must be >= 0, got {stretch}")
         self.num_points = int(num_points)
+        self.stretch = float(stretch)
         self.template = nn.Parameter(torch.randn(self.num_points, 3) * template_std)
-        self.mlp = _mlp((in_dim, *hidden, 3 * self.num_points), zero_last=True)
+        extra = 6 if self.stretch > 0 else 0
+        self.mlp = _mlp((in_dim, *hidden, 3 * self.num_points + extra), zero_last=True)
 
     @torch.no_grad()
     def init_template_(self, points: torch.Tensor) -> None:
@@ -113,10 +127,24 @@ class ReconHead(nn.Module):
         idx = torch.arange(self.num_points) * points.shape[0] // self.num_points
         self.template.copy_(points[idx].to(self.template))
 
+    def stretch_matrices(self, raw: torch.Tensor) -> torch.Tensor:
+        """(B, 3, 3) symmetric positive definite A = expm(S) from raw (B, 6): S's upper triangle
+        (xx, yy, zz, xy, xz, yz), each entry bounded to +-stretch by tanh."""
+        v = self.stretch * torch.tanh(raw)
+        rows = [[v[:, 0], v[:, 3], v[:, 4]], [v[:, 3], v[:, 1], v[:, 5]], [v[:, 4], v[:, 5], v[:, 2]]]
+        S = torch.stack([torch.stack(r, dim=-1) for r in rows], dim=-2)
+        return torch.linalg.matrix_exp(S)
+
     def forward(self, invariant: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """invariant (B, D) -> (Y (B, M, 3), offset (B, M, 3) = Y - Y_base)."""
-        offset = self.mlp(invariant).view(-1, self.num_points, 3)
-        return self.template + offset, offset
+        """invariant (B, D) -> (Y (B, M, 3), offset (B, M, 3): Y minus the stretched template)."""
+        out = self.mlp(invariant)
+        offset = out[:, :3 * self.num_points].view(-1, self.num_points, 3)
+        if self.stretch == 0:
+            return self.template + offset, offset
+        A = self.stretch_matrices(out[:, 3 * self.num_points:])
+        mean = self.template.mean(dim=0)
+        base = (self.template - mean) @ A.transpose(-1, -2) + mean
+        return base + offset, offset
 
 
 class PartOutput(NamedTuple):

@@ -5,6 +5,9 @@ import math
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from torch import nn
 from scipy.spatial.transform import Rotation
 
 from opalign.categories import PRISMATIC, REVOLUTE
@@ -109,6 +112,39 @@ def test_recon_head_gradients_reach_template_and_mlp():
     (y**2).sum().backward()
     assert head.template.grad.abs().sum() > 0
     assert head.mlp[-1].weight.grad.abs().sum() > 0
+
+
+@given(st.integers(0, 10_000), st.floats(0.01, 0.5))
+@settings(max_examples=25, deadline=None)
+def test_recon_head_stretch_is_a_bounded_spd_map_of_the_template_about_its_mean(seed, bound):
+    torch.manual_seed(seed)
+    head = ReconHead(8, num_points=40, hidden=(16,), stretch=bound)
+    nn.init.normal_(head.mlp[-1].weight, std=3.0)
+    feats = torch.randn(3, 8)
+    y, offset = head(feats)
+    raw = head.mlp(feats)[:, 3 * 40:].detach().double()
+    # Reference: S from its upper triangle, A = expm(S) by eigendecomposition (numpy).
+    v = bound * np.tanh(raw.numpy())
+    template = head.template.detach().double().numpy()
+    mean = template.mean(axis=0)
+    for b in range(3):
+        S = np.array([[v[b, 0], v[b, 3], v[b, 4]], [v[b, 3], v[b, 1], v[b, 5]], [v[b, 4], v[b, 5], v[b, 2]]])
+        w, U = np.linalg.eigh(S)
+        assert np.abs(w).max() <= 3 * bound + 1e-9  # Gershgorin: every |S_ij| <= bound
+        A = U @ np.diag(np.exp(w)) @ U.T
+        expected = (template - mean) @ A.T + mean + offset[b].detach().double().numpy()
+        np.testing.assert_allclose(y[b].detach().double().numpy(), expected, atol=1e-4)
+
+
+def test_recon_head_stretch_starts_at_identity_and_learns():
+    torch.manual_seed(3)
+    head = ReconHead(8, num_points=20, hidden=(16,), stretch=0.2)
+    y, offset = head(torch.randn(2, 8))
+    torch.testing.assert_close(y, head.template.expand(2, -1, -1))
+    (y**2).sum().backward()
+    assert head.mlp[-1].weight.grad[3 * 20:].abs().sum() > 0  # the stretch rows get gradients
+    with pytest.raises(BadInputError):
+        ReconHead(8, stretch=-0.1)
 
 
 def make_partnet(types=(REVOLUTE, PRISMATIC)):
