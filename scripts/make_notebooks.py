@@ -391,8 +391,9 @@ TRAINING = [
     from opalign.train.config import TrainConfig
     from opalign.train.loop import train_model
 
-    config = TrainConfig(
-        CATEGORY, iterations=STEPS, batch_size=4, num_points=256, pool_points=512,
+    # merged: the network sizes join the default recipe's network fields instead of replacing them
+    config = TrainConfig(CATEGORY).merged(
+        iterations=STEPS, batch_size=4, num_points=256, pool_points=512,
         net=dict(num_centres=32, recon_points=256), checkpoint_every=0, time_limit_s=None, seed=0,
     )
     result = train_model(config, f"{CATEGORY}.pt", data_dir="data/train")

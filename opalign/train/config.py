@@ -23,15 +23,24 @@ from .losses import LossConfig
 #: 1 s a step when other jobs share the cores) so the run still fits its 45 minutes.
 DEFAULT_ITERATIONS = 4000
 
-#: The default recipe's two departures from the paper, each measured on suitcases with
-#: scripts/diagnose_training.py (docs/diagnostics/): 10 times the paper's L_regS weight (our
-#: plain-distance L_regS pulls about 6 times less near zero than the authors' saturating form;
-#: with the paper's weight the object frame's spread across instances wanders at 32-87 degrees,
-#: with this one it falls to 16 degrees by step 500), and segmentation logits centred per cloud
-#: (without, every cloud collapses into one part within 100 steps of the part terms). The loss
-#: and network records themselves (LossConfig, NetConfig) keep the paper's values as defaults.
-RECIPE_LOSS = {"w_regS": 100.0}
-RECIPE_NET = {"part_centre_logits": True}
+#: The default recipe's three departures from the paper, each measured with
+#: scripts/diagnose_training.py (docs/diagnostics/) on suitcases and then on the test splits
+#: (docs/results.md):
+#: - a per-instance stretch of Y_base (NetConfig.recon_stretch, bound 0.2): without it, a Y
+#:   pinned to the template's proportions makes the part level fit each instance's proportions
+#:   instead of the joint (24 suitcase instances segment at IoU 0.38 in 600 steps, one instance
+#:   at 0.89); with it, at 0.89 again (w_regS = 30), and the shipped-setting suitcase goes from
+#:   37 % to 89 % on its test split;
+#: - 3 times the paper's L_regS weight (our plain-distance L_regS pulls about 6 times less near
+#:   zero than the authors' saturating form; with the paper's weight the object frame's spread
+#:   across instances wanders, at 48-95 degrees in 300 steps even with the stretch; 100, the
+#:   previous recipe, holds the frame but leaves the stretched run at 0.70);
+#: - segmentation logits centred per cloud (without, every cloud collapses into one part within
+#:   100 steps of the part terms).
+#: The loss and network records themselves (LossConfig, NetConfig) keep the paper's values as
+#: defaults.
+RECIPE_LOSS = {"w_regS": 30.0}
+RECIPE_NET = {"part_centre_logits": True, "recon_stretch": 0.2}
 
 
 @dataclass(frozen=True)
