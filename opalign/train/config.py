@@ -16,11 +16,11 @@ from ..nn import NetConfig
 from .losses import LossConfig
 
 #: Steps of a default run. Measured on the 2-core machine (batch 16, 1024 points, torch's 2
-#: threads): 0.46-0.54 s a step while the other core is mostly free (512 points cost nearly as
-#: much: the per-cloud anchor search and the fixed-size heads dominate), so 4,000 steps take
-#: about 33 minutes, beside about 1 minute of data generation (500 scans, 2 processes) and
-#: 10-60 s of calibration. ``time_limit_s`` ends the loop early on a busier machine (about
-#: 1 s a step when other jobs share the cores) so the run still fits its 45 minutes.
+#: threads): 0.46-0.54 s a step with the paper's network, 0.66 s with the default recipe's
+#: (800 suitcase steps in 527 s, the other core free), so 4,000 steps need about 44 minutes,
+#: beside about 40 s of data generation (500 scans, 2 processes) and 10-60 s of calibration.
+#: ``time_limit_s`` ends the loop early when it would overrun (near step 3,550 at that rate;
+#: about 1 s a step when other jobs share the cores) so the run still fits its 45 minutes.
 DEFAULT_ITERATIONS = 4000
 
 #: The default recipe's three departures from the paper, each measured with
