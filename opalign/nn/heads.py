@@ -36,6 +36,8 @@ from ..ops import rotvec_to_rotmat
 # Inside the norm of a raw rotation vector: keeps tanh(r) / r and its gradient finite at 0.
 _NORM_EPS_SQ = 1e-12
 _DIRECTION_EPS_SQ = 1e-12
+# Entry (i, j) of a symmetric 3x3 matrix in its upper triangle (xx, yy, zz, xy, xz, yz).
+_SYMMETRIC_INDEX = torch.tensor([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 
 
 def bounded_rotvec(raw: torch.Tensor, max_angle: float) -> torch.Tensor:
@@ -130,9 +132,7 @@ class ReconHead(nn.Module):
     def stretch_matrices(self, raw: torch.Tensor) -> torch.Tensor:
         """(B, 3, 3) symmetric positive definite A = expm(S) from raw (B, 6): S's upper triangle
         (xx, yy, zz, xy, xz, yz), each entry bounded to +-stretch by tanh."""
-        v = self.stretch * torch.tanh(raw)
-        rows = [[v[:, 0], v[:, 3], v[:, 4]], [v[:, 3], v[:, 1], v[:, 5]], [v[:, 4], v[:, 5], v[:, 2]]]
-        S = torch.stack([torch.stack(r, dim=-1) for r in rows], dim=-2)
+        S = (self.stretch * torch.tanh(raw))[:, _SYMMETRIC_INDEX]
         return torch.linalg.matrix_exp(S)
 
     def forward(self, invariant: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

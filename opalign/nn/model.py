@@ -55,8 +55,8 @@ class NetConfig:
     num_centres, scales, backbone_widths, group_conv: see LiftedLocalNet.
     residual_max_deg: bound of the per-anchor residual rotation (>= 45 covers an anchor cell).
     recon_points: M, the points of Y. recon_stretch: ReconHead's bound of the per-instance
-    log-stretch of Y_base (0: off, the paper's Y = Y_base + offset). part_*: PartNet sizes; part_centre_logits: PartNet's
-    centre_logits (off in the paper).
+    log-stretch of Y_base (0: off, the paper's Y = Y_base + offset). part_*: PartNet sizes;
+    part_centre_logits: PartNet's centre_logits (off in the paper).
     revolute_bound_deg / prismatic_bound: |state| bounds per side of a joint.
     part_alpha_x / part_alpha_y: DCD sharpness (squared distances) of the part-alignment cost,
     Z -> Y and Y -> Z, which both the assignment search and L_p use (the paper's 30 / 120);
@@ -128,7 +128,8 @@ class OPAlignOutput:
     pruned candidates hold lower bounds above the best); anchor (B,) int64 the argmin.
     R_canon_cam (B, 3, 3), t_canon (B, 3): the chosen candidate (with grad).
     points_obj (B, N, 3): X_o = (points - centroid) @ R_canon_cam^T + t_canon.
-    recon (B, M, 3): Y; recon_offset (B, M, 3) = Y minus the (stretched) template; template (M, 3) = Y_base.
+    recon (B, M, 3): Y; recon_offset (B, M, 3) = Y minus the (stretched) template; template
+    (M, 3) = Y_base.
     part_x / part_y: PartNet on X_o / on Y.
     motions: slot motions (B, J, 2, ...); aligned (B, J, 2, N, 3): Z of eq. 5.
     slot_x (B, J, 2, N), slot_y (B, J, 2, M): per-point DCD terms Z -> Y and Y -> Z, or None
