@@ -23,7 +23,9 @@ keeps every object point up to ``max_points`` (default :data:`MAX_POINTS`, 5 mil
 float64) and methods subsample what they feed the network. A cloud with more object points
 keeps a seeded uniform subset of ``max_points`` of them, in file order, with a warning;
 ``Scan.extras["kept_indices"]`` then holds their indices among the file's object points.
-``Scan.extras["num_object_points"]`` always holds the file's object point count.
+``Scan.extras["num_object_points"]`` always holds the file's object point count, and
+``Scan.extras["instance"]`` the object instance id of an ``.npz`` that has the generator's
+``instance`` key (the calibration keeps an instance's scans together when it cross-validates).
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ _CHUNK = 1 << 18
 _ROTATION_TOLERANCE = 1e-3
 
 _NPZ_KEYS = tuple(
-    "pc color detection segmentation part joint category joint_state joint_type hw".split()
+    "pc color detection segmentation part joint category joint_state joint_type hw instance".split()
 )
 _GT_KEYS = ("segmentation", "part", "joint")
 
@@ -562,6 +564,8 @@ def scan_from_arrays(fields: Mapping[str, Any], path: str | None = None,
     validate_points(pc[pixels], _MIN_POINTS, path)
     kept = _kept_indices(pixels.size, max_points, seed, path)
     extras = _extras(pixels.size, kept)
+    if "instance" in fields:  # the generator's object instance id
+        extras["instance"] = int(_integers(fields["instance"], (), "instance", path))
     if kept is not None:
         pixels = pixels[kept]
 

@@ -10,7 +10,12 @@ from training scans with GT, what the paper's evaluation fixes:
   (:func:`opalign.eval.calibration.calibrate_parts`, in each scan's network frame);
 - for each joint, where its axis comes from: the network's joint head (its pivot and direction,
   predicted in the input frame), or the calibrated parent part carrying the training scans' mean
-  canonical axis; the one with the smaller median direction error on the training scans.
+  canonical axis; the one with the smaller median direction error on the training scans;
+- where the network's frame is consistent only up to a discrete turn (the scans RANSAC left out
+  are more than 90 degrees off, :mod:`opalign.train.modes`), the second mode: those scans' own
+  labels and part offsets, and a classifier that tells a scan's mode from its parts' geometry.
+  It is kept only where five-fold cross-validation on the training scans says that it lowers
+  their mean part rotation error (by :data:`MIN_SECOND_MODE_GAIN_DEG`).
 
 This module (called by the training loop's last step) is the only reader of training GT.
 :func:`observe` and :func:`assemble` are the predict path; calibration runs the same code, so
@@ -23,6 +28,7 @@ units are q / s. Column vectors, x = R q + t.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from collections import Counter
@@ -36,11 +42,21 @@ from ..categories import PRISMATIC, Category, get_category
 from ..data.normalise import Normalisation, sample_indices
 from ..errors import BadInputError
 from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
-from ..eval.metrics import best_permutation, direction_error_deg
+from ..eval.metrics import best_permutation, direction_error_deg, rotation_error_deg
 from ..methods.base import JointEstimate, PartPose
+from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, part_geometry
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
 FROM_PARTS = -1
+
+#: A training scan whose mean part rotation error under the first mode exceeds this (degrees)
+#: is in another mode: a frame turned by a near-symmetry, not a noisy one.
+OTHER_MODE_DEG = 90.0
+#: Fewest training scans (and share of them) that a second mode is fitted on.
+MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE = 10, 0.1
+#: Cross-validated drop of the training scans' mean part rotation error (degrees) that a second
+#: mode must bring to be kept.
+MIN_SECOND_MODE_GAIN_DEG = 2.0
 
 
 @dataclass
@@ -75,6 +91,43 @@ def observe(net, points: np.ndarray, num_points: int, seed: int) -> Observation:
 
 
 @dataclass
+class SecondMode:
+    """The network's other frame mode (module docstring; :mod:`opalign.train.modes`).
+
+    parts: per-part offsets fitted on the training scans in that mode; net_labels (P,) int64:
+    the network label of each category part there; classifier: P(second mode) from the features
+    of :meth:`NetCalibration.mode_features`; share: the training scans in the second mode;
+    error_first_deg, error_chosen_deg: their mean part rotation error under the first mode
+    alone and under the mode the classifier chooses (cross-validated).
+    """
+
+    parts: Calibration
+    net_labels: np.ndarray
+    classifier: ModeClassifier
+    share: float
+    error_first_deg: float
+    error_chosen_deg: float
+
+    def to_dict(self) -> dict:
+        return {"parts": self.parts.to_dict(), "net_labels": [int(v) for v in self.net_labels],
+                "classifier": self.classifier.to_dict(), "share": float(self.share),
+                "error_first_deg": float(self.error_first_deg), "error_chosen_deg": float(self.error_chosen_deg)}
+
+    @classmethod
+    def from_dict(cls, obj: dict, num_parts: int) -> "SecondMode":
+        try:
+            parts = Calibration.from_dict(obj["parts"])
+            labels = np.asarray(obj["net_labels"], dtype=np.int64)
+            classifier = ModeClassifier.from_dict(obj["classifier"], 2 * num_parts * FEATURES_PER_PART)
+            figures = [float(obj[k]) for k in ("share", "error_first_deg", "error_chosen_deg")]
+        except (KeyError, TypeError, ValueError) as err:
+            raise BadInputError(f"not a second frame mode ({err})") from None
+        if parts.num_parts != num_parts or sorted(labels.tolist()) != list(range(num_parts)):
+            raise BadInputError(f"the second frame mode does not have {num_parts} parts")
+        return cls(parts, labels, classifier, *figures)
+
+
+@dataclass
 class NetCalibration:
     """What the calibration fixed (module docstring). P parts, J joints, category order.
 
@@ -86,6 +139,7 @@ class NetCalibration:
         the training scans (signed like the category's nominal axis).
     pivots_canon (J, 3) float64: mean pivot in the parent's canonical frame, network units.
     direction_error_deg (J,) float64: training median direction error of the chosen source.
+    second: the second frame mode, or None (one mode, or a model calibrated before modes).
     """
 
     parts: Calibration
@@ -94,6 +148,7 @@ class NetCalibration:
     axes_canon: np.ndarray
     pivots_canon: np.ndarray
     direction_error_deg: np.ndarray
+    second: SecondMode | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -103,7 +158,20 @@ class NetCalibration:
             "axes_canon": np.asarray(self.axes_canon, dtype=np.float64).tolist(),
             "pivots_canon": np.asarray(self.pivots_canon, dtype=np.float64).tolist(),
             "direction_error_deg": np.asarray(self.direction_error_deg, dtype=np.float64).tolist(),
+            "second_mode": None if self.second is None else self.second.to_dict(),
         }
+
+    def mode_features(self, obs: Observation) -> np.ndarray:
+        """(2 P FEATURES_PER_PART,) float64: :func:`opalign.train.modes.part_geometry` of the
+        observation under the first mode, then under the second (which must exist)."""
+        return _mode_features(self.parts, self.net_labels, self.second.parts, self.second.net_labels, obs)
+
+    def for_observation(self, obs: Observation) -> "NetCalibration":
+        """The one-mode calibration this observation is in: itself, or its second mode's labels
+        and offsets when the classifier says so."""
+        if self.second is None or self.second.classifier.probability(self.mode_features(obs)) <= 0.5:
+            return self
+        return dataclasses.replace(self, parts=self.second.parts, net_labels=self.second.net_labels, second=None)
 
     @classmethod
     def from_dict(cls, obj: dict, category: Category) -> "NetCalibration":
@@ -124,7 +192,9 @@ class NetCalibration:
                 or not np.all(np.isfinite(axes)) or not np.all(np.isfinite(pivots))):
             raise BadInputError(f"the calibration does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
-        return cls(parts, labels, source, axes, pivots, errors)
+        second = obj.get("second_mode")
+        second = None if second is None else SecondMode.from_dict(second, P)
+        return cls(parts, labels, source, axes, pivots, errors, second)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -147,12 +217,29 @@ def _find_net_joint(estimate, parent_label: int, child_label: int) -> int | None
     return None
 
 
+def _network_frame_parts(cal_parts: Calibration, net_labels: np.ndarray, obs: Observation
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """(R (P, 3, 3), t (P, 3)) float64: canonical -> network frame poses, category order."""
+    est = obs.estimate
+    return apply_calibration(cal_parts, est.R_cam_part[net_labels], est.t_cam_part[net_labels])
+
+
 def calibrated_parts(cal_parts: Calibration, net_labels: np.ndarray, obs: Observation
                      ) -> tuple[np.ndarray, np.ndarray]:
     """(R (P, 3, 3), t (P, 3)) float64: canonical -> scan frame poses, category order."""
-    est = obs.estimate
-    R_n, t_n = apply_calibration(cal_parts, est.R_cam_part[net_labels], est.t_cam_part[net_labels])
-    return obs.norm.pose_from_norm(R_n, t_n)
+    return obs.norm.pose_from_norm(*_network_frame_parts(cal_parts, net_labels, obs))
+
+
+def _mode_features(first_parts: Calibration, first_labels: np.ndarray, second_parts: Calibration,
+                   second_labels: np.ndarray, obs: Observation) -> np.ndarray:
+    """(2 P FEATURES_PER_PART,) float64: :func:`part_geometry` of the observation's sample
+    (network frame) under the first mode's labels and offsets, then under the second's."""
+    points = obs.norm.to_norm(obs.sample)
+    features = []
+    for cal_parts, net_labels in ((first_parts, first_labels), (second_parts, second_labels)):
+        R, t = _network_frame_parts(cal_parts, net_labels, obs)
+        features.append(part_geometry(points, np.argsort(net_labels)[obs.estimate.labels], R, t))
+    return np.concatenate(features)
 
 
 def assemble(cal: NetCalibration, category: Category, obs: Observation
@@ -163,8 +250,10 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     the parent's calibrated nominal axis; the state is read off the calibrated parts' relative
     pose (the twist about the axis, or the shift along it, metres), and where the category's
     states are never negative a negative state flips the direction with it (SPEC section 1: a
-    positive state opens the part).
+    positive state opens the part). A calibration with a second mode first picks the observation's
+    (:meth:`NetCalibration.for_observation`).
     """
+    cal = cal.for_observation(obs)
     est = obs.estimate
     R, t = calibrated_parts(cal.parts, cal.net_labels, obs)
     parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
@@ -201,13 +290,48 @@ def _nominal_sign(directions: np.ndarray, nominal: Sequence[float]) -> np.ndarra
     return directions * signs[:, None]
 
 
+def _mean_part_errors(cal_parts: Calibration, net_labels: np.ndarray, observations, R_gt: np.ndarray
+                      ) -> np.ndarray:
+    """(S,) float64: each scan's mean part rotation error (degrees) under these labels and offsets."""
+    return np.array([rotation_error_deg(calibrated_parts(cal_parts, net_labels, o)[0], R).mean()
+                     for o, R in zip(observations, R_gt)])
+
+
+def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, groups, seed: int
+                     ) -> SecondMode | None:
+    """The second frame mode of the training scans, or None where there is none worth keeping
+    (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network units: the scans' GT poses;
+    groups (S,) int or None: each scan's object instance, for the cross-validation's folds."""
+    S, P = R_gt.shape[:2]
+    error_first = _mean_part_errors(first.parts, first.net_labels, observations, R_gt)
+    other = np.flatnonzero(error_first > OTHER_MODE_DEG)
+    if len(other) < max(MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE * S):
+        return None
+    votes = Counter(best_permutation(observations[i].estimate.labels, labels_gt[i], P) for i in other)
+    labels = np.array(votes.most_common(1)[0][0], dtype=np.int64)
+    R_pred = np.stack([observations[i].estimate.R_cam_part[labels] for i in other])
+    t_pred = np.stack([observations[i].estimate.t_cam_part[labels] for i in other])
+    parts = calibrate_parts(R_pred, t_pred, R_gt[other], t_gt[other], seed=seed)
+    errors = np.stack([error_first, _mean_part_errors(parts, labels, observations, R_gt)], axis=1)
+    features = np.stack([_mode_features(first.parts, first.net_labels, parts, labels, o) for o in observations])
+    in_second = errors[:, 1] < errors[:, 0]
+    if in_second.all() or not in_second.any():
+        return None
+    chosen = cross_validated_errors(features, errors, groups, seed=seed)
+    if chosen.mean() > error_first.mean() - MIN_SECOND_MODE_GAIN_DEG:
+        return None
+    return SecondMode(parts, labels, fit_classifier(features, in_second), float(in_second.mean()),
+                      float(error_first.mean()), float(chosen.mean()))
+
+
 def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
-                  on_scan: Callable[[], None] | None = None) -> NetCalibration:
+                  on_scan: Callable[[], None] | None = None, second_mode: bool = True) -> NetCalibration:
     """Calibrate a trained network on training scans with GT (the module docstring's steps).
 
     scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
     into the scan's points, its GT); num_points, seed: the predict sampling. ``on_scan`` is
-    called after each scan's prediction.
+    called after each scan's prediction. ``second_mode``: look for a second frame mode (False:
+    the paper's one-mode calibration).
     """
     cat = get_category(category)
     if not scans:
@@ -260,8 +384,13 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         warnings.warn(f"calibration: only {np.min(parts.inlier_fraction):.0%} of the training scans agree "
                       f"on a part's frame; the network's frame is not yet consistent", RuntimeWarning,
                       stacklevel=2)
-    return NetCalibration(parts, net_labels, source, axes, pivots, errors)
+    calibration = NetCalibration(parts, net_labels, source, axes, pivots, errors)
+    if second_mode:
+        instances = [scan.instance for scan in scans]
+        groups = None if None in instances else np.array(instances)
+        calibration.second = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, groups, seed)
+    return calibration
 
 
-__all__ = ["FROM_PARTS", "NetCalibration", "Observation", "assemble", "calibrate_net", "calibrated_parts",
-           "observe"]
+__all__ = ["FROM_PARTS", "MIN_SECOND_MODE_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG", "Observation",
+           "SecondMode", "assemble", "calibrate_net", "calibrated_parts", "observe"]

@@ -37,12 +37,15 @@ MIN_SCAN_POINTS = 64
 class CalibrationScan:
     """What the calibration keeps of one training scan: points (K, 3) float64, a seeded sample
     of its object points in the scan frame; rows (K,) int64 their indices among the scan's
-    points; gt the scan's untouched ground truth (its labels index all the scan's points)."""
+    points; gt the scan's untouched ground truth (its labels index all the scan's points);
+    instance: the object instance it shows, where the scan says (``Scan.extras["instance"]``),
+    else None."""
 
     points: np.ndarray
     rows: np.ndarray
     gt: object
     path: str | None
+    instance: int | None = None
 
 
 @dataclass
@@ -75,7 +78,7 @@ def reduce_scan(scan: Scan, index: int, config: TrainConfig) -> tuple[np.ndarray
     pool = Normalisation.from_points(points).to_norm(points).astype(np.float32)
     # Only the first scans calibrate: keeping every scan's full-size GT would cost gigabytes.
     calibrates = scan.gt is not None and index < config.calibration_scans
-    record = CalibrationScan(points, rows, scan.gt, scan.path) if calibrates else None
+    record = CalibrationScan(points, rows, scan.gt, scan.path, scan.extras.get("instance")) if calibrates else None
     return pool, record
 
 

@@ -361,8 +361,20 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
         "calibration_direction_error_deg": (
             None if result.calibration is None
             else [float(v) for v in result.calibration.direction_error_deg]),
+        "calibration_second_mode": second_mode_record(result.calibration),
     }
 
 
-__all__ = ["PREDICT_SEED", "TrainResult", "load_training_set", "run_record", "train", "train_model",
-           "train_on_set", "training_checkpoint_path"]
+def second_mode_record(calibration) -> dict | None:
+    """The calibration's second frame mode for a model's record: the share of training scans in
+    it and their mean part rotation error (degrees) under the first mode alone and with the
+    classifier's choice; None without one."""
+    second = None if calibration is None else calibration.second
+    if second is None:
+        return None
+    return {"share": round(second.share, 3), "error_first_deg": round(second.error_first_deg, 2),
+            "error_chosen_deg": round(second.error_chosen_deg, 2)}
+
+
+__all__ = ["PREDICT_SEED", "TrainResult", "load_training_set", "run_record", "second_mode_record", "train",
+           "train_model", "train_on_set", "training_checkpoint_path"]

@@ -143,6 +143,18 @@ def test_npz_with_only_pc(tmp_path, scan_fields, reference_npz):
     assert scan.num_points == np.count_nonzero(np.any(fields["pc"] != 0, axis=1))
 
 
+@pytest.mark.parametrize("pickled", [False, True], ids=["plain", "pickled"])
+def test_npz_instance_id_is_kept_and_a_bad_one_refused(tmp_path, scan_fields, reference_npz, pickled):
+    fields = scan_fields()
+    reference_npz(tmp_path / "s.npz", {**fields, "instance": np.array(1000007, np.int64)}, pickled)
+    assert read_scan(tmp_path / "s.npz").extras["instance"] == 1000007
+    reference_npz(tmp_path / "none.npz", fields, pickled)
+    assert "instance" not in read_scan(tmp_path / "none.npz").extras
+    reference_npz(tmp_path / "bad.npz", {**fields, "instance": np.array([1.5, 2.0])}, pickled)
+    with pytest.raises(BadInputError, match="instance"):
+        read_scan(tmp_path / "bad.npz")
+
+
 def test_npz_float_colors_in_unit_range_are_kept(tmp_path, scan_fields, reference_npz):
     fields = scan_fields()
     fields["color"] = np.random.default_rng(0).random(fields["pc"].shape).astype(np.float32)

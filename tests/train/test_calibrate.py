@@ -32,26 +32,29 @@ class StandIn:
         self.rng = np.random.default_rng(seed)
         self.answers = {}
 
-    def learn(self, points, rows, gt):
-        """Register the answer to the cloud that ``observe`` will feed for these scan points."""
+    def learn(self, points, rows, gt, mode=None):
+        """Register the answer to the cloud that ``observe`` will feed for these scan points;
+        ``mode`` (R_rc, t_rc, perm) answers in another frame mode than the hidden one."""
+        R_rc, t_rc, perm = (self.R_rc, self.t_rc, self.perm) if mode is None else mode
+        perm = np.asarray(perm)
         sample = points[sample_indices(points.shape[0], NUM_POINTS, SEED)]
         norm = Normalisation.from_points(sample)
         key = norm.to_norm(sample).astype(np.float32).tobytes()
-        P = len(self.perm)
+        P = len(perm)
         R_net, t_net = np.empty((P, 3, 3)), np.empty((P, 3))
         for p in range(P):
             jitter = Rotation.from_rotvec(np.radians(self.part_noise) * _unit(self.rng.normal(size=3))).as_matrix()
-            R_cam_rec = jitter @ gt.part_rotations[p] @ self.R_rc[p].T
-            t_cam_rec = norm.to_norm(gt.part_translations[p]) - R_cam_rec @ self.t_rc[p]
-            R_net[self.perm[p]], t_net[self.perm[p]] = R_cam_rec, t_cam_rec
+            R_cam_rec = jitter @ gt.part_rotations[p] @ R_rc[p].T
+            t_cam_rec = norm.to_norm(gt.part_translations[p]) - R_cam_rec @ t_rc[p]
+            R_net[perm[p]], t_net[perm[p]] = R_cam_rec, t_cam_rec
         d = gt.joint_directions[0]
         tilt = Rotation.from_rotvec(np.radians(self.direction_noise) * _unit(np.cross(d, self.rng.normal(size=3))))
         labels_gt = gt.labels[rows][sample_indices(points.shape[0], NUM_POINTS, SEED)]
         self.answers[key] = SimpleNamespace(
             R_cam_part=R_net, t_cam_part=t_net,
-            joint_parent=np.array([self.perm[0]]), joint_child=np.array([self.perm[1]]),
+            joint_parent=np.array([perm[0]]), joint_child=np.array([perm[1]]),
             pivots=norm.to_norm(gt.joint_pivots[:1]), directions=-tilt.apply(d)[None],
-            labels=self.perm[np.maximum(labels_gt, 0)])
+            labels=perm[np.maximum(labels_gt, 0)])
 
     def predict(self, points_norm):
         return self.answers[np.asarray(points_norm, dtype=np.float32).tobytes()]
@@ -83,6 +86,7 @@ def test_calibration_finds_the_hidden_frames_labels_and_the_better_axis(
         net.learn(scan.points, scan.rows, scan.gt)
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
     np.testing.assert_array_equal(cal.net_labels, [1, 0])
+    assert cal.second is None  # one frame mode
     tol = 1e-6 if part_noise == 0 else 2.0
     assert np.all(rotation_error_deg(cal.parts.R_rec_canon, R_rc) < tol)
     assert cal.joint_source.tolist() == [expected_source]
@@ -123,6 +127,55 @@ def test_calibration_survives_scans_whose_frame_is_wrong(laptop_train):
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
     assert np.all(rotation_error_deg(cal.parts.R_rec_canon, R_rc) < 1e-6)
     np.testing.assert_allclose(cal.parts.inlier_fraction, 0.75)
+    assert cal.second is None  # two scans are too few for a second mode
+
+
+def _turned_mode(R_rc, t_rc):
+    """A second mode like a laptop's half turn: the labels swapped, each label's frame turned
+    by 180 degrees about a fixed axis of the reconstruction frame."""
+    half = Rotation.from_rotvec(np.pi * _unit(np.array([0.0, 1.0, 1.0]))).as_matrix()
+    return half @ R_rc[::-1], t_rc[::-1] @ half.T, np.array([1, 0])
+
+
+@pytest.fixture(scope="module")
+def laptop_train_30():
+    from opalign.data.generate.dataset import generate_scans
+    from opalign.data.io import scan_from_arrays
+
+    return [scan_from_arrays(r) for r in generate_scans("laptop", 30, seed=1, split="train")]
+
+
+def test_calibration_learns_a_second_frame_mode_and_assemble_picks_it(laptop_train_30, laptop_test):
+    R_rc, t_rc = hidden_offsets(7)
+    net = StandIn(R_rc, t_rc, perm=[0, 1])
+    turned = _turned_mode(R_rc, t_rc)
+    train = calibration_scans(laptop_train_30)
+    in_second = np.arange(len(train)) % 5 < 2  # 40 % of the scans answer in the turned mode
+    for scan, second in zip(train, in_second):
+        net.learn(scan.points, scan.rows, scan.gt, turned if second else None)
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
+    assert np.all(rotation_error_deg(cal.parts.R_rec_canon, R_rc) < 1e-6)
+    assert cal.second is not None
+    np.testing.assert_array_equal(cal.second.net_labels, [1, 0])
+    np.testing.assert_allclose(rotation_error_deg(cal.second.parts.R_rec_canon, turned[0]),
+                               0.0, atol=1e-5)
+    assert cal.second.share == pytest.approx(0.4)
+    assert cal.second.error_first_deg > 60 and cal.second.error_chosen_deg < 1e-3
+    # Without it, the paper's one-mode calibration.
+    assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False).second is None
+
+    # Unseen scans in either mode come back in the canonical frame, their labels in category order.
+    back = NetCalibration.from_dict(cal.to_dict(), get_category("laptop"))
+    assert back.to_dict() == cal.to_dict()
+    for mode in (None, turned):
+        for scan in calibration_scans(laptop_test):
+            net.learn(scan.points, scan.rows, scan.gt, mode)
+            obs = observe(net, scan.points, NUM_POINTS, SEED)
+            parts, _, labels = assemble(back, get_category("laptop"), obs)
+            errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
+            assert np.all(errors < 1e-5)
+            keep = scan.gt.labels[scan.rows][obs.rows] >= 0
+            np.testing.assert_array_equal(labels[keep], scan.gt.labels[scan.rows][obs.rows][keep])
 
 
 def test_calibration_round_trips_and_refuses_another_category(laptop_train):
@@ -134,6 +187,9 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
     back = NetCalibration.from_dict(cal.to_dict(), get_category("laptop"))
     assert back.to_dict() == cal.to_dict()
+    # A model calibrated before frame modes has no "second_mode" key: it loads with one mode.
+    older = {k: v for k, v in cal.to_dict().items() if k != "second_mode"}
+    assert NetCalibration.from_dict(older, get_category("laptop")).second is None
     from opalign.errors import BadInputError
 
     with pytest.raises(BadInputError, match="basket"):

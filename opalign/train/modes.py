@@ -1,0 +1,150 @@
+"""A calibration's second frame mode: the geometry that tells it, and the classifier that learns it.
+
+A self-supervised frame can be consistent across instances only up to a discrete turn. A
+suitcase's two shells or a laptop's two slabs, open at any angle, map onto each other by a half
+turn about the line that bisects them, and the network settles some scans one way and some the
+other (docs/limitations.md). The calibration's RANSAC fixes the majority's frame; a scan in the
+other mode is then wrong for every part at once, by about 180 degrees.
+
+Under the wrong mode a part's visible points lie where that part's points never lie: the seen
+side of a shell faces the other way, a slab's thickness falls on the wrong side of its plane.
+:func:`part_geometry` summarises where each part's points fall in its canonical frame, and a
+logistic regression (:class:`ModeClassifier`), fitted on the calibration scans (training GT, as
+the rest of the calibration), reads from the geometry under both modes which one a scan is in.
+:mod:`opalign.train.calibrate` fits the second mode and keeps it only where cross-validation on
+the calibration scans says that it lowers their rotation error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import BadInputError, ShapeError
+
+__all__ = ["FEATURES_PER_PART", "ModeClassifier", "cross_validated_errors", "fit_classifier", "part_geometry"]
+
+#: Per part: the 5 % and 95 % quantiles and the mean of each canonical coordinate, and its share of points.
+FEATURES_PER_PART = 10
+
+_QUANTILES = (0.05, 0.95)
+
+
+def part_geometry(points: np.ndarray, labels: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(P * FEATURES_PER_PART,) float64: where each part's points fall in its own canonical frame.
+
+    points (n, 3) float, labels (n,) int in 0..P-1, and part poses R (P, 3, 3), t (P, 3) mapping
+    canonical coordinates to the points' frame (x = R q + t), all in one unit (the network's
+    normalised frame, where every cloud has the same mean radius). For part p, with
+    q = R_p^T (x - t_p) over its points: the 5 % and 95 % quantiles of each coordinate of q, its
+    mean, and the part's share of the points. A part without points gives zeros. The result does
+    not change when the points and the poses move together by one rigid motion.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    labels = np.asarray(labels)
+    R = np.asarray(R, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64)
+    P = R.shape[0] if R.ndim == 3 else -1
+    if R.shape != (P, 3, 3) or t.shape != (P, 3):
+        raise ShapeError("R, t", "(P, 3, 3), (P, 3)", (R.shape, t.shape))
+    if points.ndim != 2 or points.shape[1] != 3 or labels.shape != (points.shape[0],):
+        raise ShapeError("points, labels", "(n, 3), (n,)", (points.shape, labels.shape))
+    features = np.zeros((P, FEATURES_PER_PART))
+    for p in range(P):
+        mine = points[labels == p]
+        if len(mine) == 0:
+            continue
+        q = (mine - t[p]) @ R[p]
+        features[p, :6] = np.quantile(q, _QUANTILES, axis=0).ravel()
+        features[p, 6:9] = q.mean(axis=0)
+        features[p, 9] = len(mine) / len(points)
+    return features.ravel()
+
+
+@dataclass
+class ModeClassifier:
+    """A logistic regression on standardised features: P(second mode) = sigmoid(w . (f - mean) / scale + b).
+
+    mean, scale, weights (F,) float64 (scale > 0); bias float.
+    """
+
+    mean: np.ndarray
+    scale: np.ndarray
+    weights: np.ndarray
+    bias: float
+
+    def probability(self, features: np.ndarray) -> np.ndarray:
+        """(...,) float64 probability of the second mode for features (..., F)."""
+        f = np.asarray(features, dtype=np.float64)
+        if f.shape[-1:] != self.mean.shape:
+            raise ShapeError("features", f"(..., {self.mean.shape[0]})", f.shape)
+        z = ((f - self.mean) / self.scale) @ self.weights + self.bias
+        return 0.5 * (1.0 + np.tanh(0.5 * z))  # the logistic function, without overflow
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean.tolist(), "scale": self.scale.tolist(), "weights": self.weights.tolist(),
+                "bias": float(self.bias)}
+
+    @classmethod
+    def from_dict(cls, obj: dict, num_features: int) -> "ModeClassifier":
+        """Inverse of :meth:`to_dict`; BadInputError unless it has ``num_features`` finite features."""
+        try:
+            arrays = [np.asarray(obj[k], dtype=np.float64) for k in ("mean", "scale", "weights")]
+            bias = float(obj["bias"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise BadInputError(f"not a mode classifier ({err})") from None
+        if (any(a.shape != (num_features,) for a in arrays) or not all(np.all(np.isfinite(a)) for a in arrays)
+                or not np.all(arrays[1] > 0) or not np.isfinite(bias)):
+            raise BadInputError(f"the mode classifier does not have {num_features} finite features")
+        return cls(*arrays, bias)
+
+
+def fit_classifier(features: np.ndarray, second: np.ndarray, strength: float = 1.0) -> ModeClassifier:
+    """The L2-regularised logistic regression (inverse strength ``strength``) of ``second`` (S,)
+    bool on ``features`` (S, F), standardised per feature; both classes must occur."""
+    from sklearn.linear_model import LogisticRegression
+
+    X = np.asarray(features, dtype=np.float64)
+    y = np.asarray(second, dtype=bool)
+    if X.ndim != 2 or y.shape != (X.shape[0],):
+        raise ShapeError("features, second", "(S, F), (S,)", (X.shape, y.shape))
+    if y.all() or not y.any():
+        raise BadInputError("a mode classifier needs scans of both modes")
+    mean = X.mean(axis=0)
+    # A constant feature (a part never seen) carries nothing; scale 1 keeps it harmless.
+    scale = np.where(X.std(axis=0) > 1e-9, X.std(axis=0), 1.0)
+    model = LogisticRegression(C=strength, max_iter=5000).fit((X - mean) / scale, y)
+    return ModeClassifier(mean, scale, model.coef_[0].astype(np.float64), float(model.intercept_[0]))
+
+
+def cross_validated_errors(features: np.ndarray, errors: np.ndarray, groups: np.ndarray | None = None,
+                           folds: int = 5, seed: int = 0, strength: float = 1.0) -> np.ndarray:
+    """(S,) float64: each scan's error under the mode a classifier fitted WITHOUT its fold chooses.
+
+    features (S, F); errors (S, 2): each scan's error under the first and the second mode;
+    groups (S,) int or None: scans of one group (one object instance) share a fold, so that the
+    figure is for instances the classifier has not seen. The classifier learns
+    ``errors[:, 1] < errors[:, 0]``; a training share with one mode only chooses that mode.
+    Folds are a seeded shuffle of the groups (of the scans without groups).
+    """
+    X = np.asarray(features, dtype=np.float64)
+    E = np.asarray(errors, dtype=np.float64)
+    S = X.shape[0]
+    if E.shape != (S, 2):
+        raise ShapeError("errors", f"({S}, 2)", E.shape)
+    _, group = np.unique(np.arange(S) if groups is None else np.asarray(groups), return_inverse=True)
+    if group.shape != (S,):
+        raise ShapeError("groups", f"({S},)", np.shape(groups))
+    count = group.max() + 1
+    fold = (np.random.default_rng(seed).permutation(count) % max(1, min(folds, count)))[group]
+    second = E[:, 1] < E[:, 0]
+    chosen = np.empty(S)
+    for k in np.unique(fold):
+        held, train = fold == k, fold != k
+        if not train.any() or second[train].all() or not second[train].any():
+            pick = np.full(held.sum(), bool(train.any() and second[train].all()))
+        else:
+            pick = fit_classifier(X[train], second[train], strength).probability(X[held]) > 0.5
+        chosen[held] = np.where(pick, E[held, 1], E[held, 0])
+    return chosen
