@@ -433,7 +433,10 @@ TRAINING = [
     (RANSAC over the scans: the inlier share says how consistent the network's frame is across
     instances), and where each joint axis comes from (the network's joint head, or the
     calibrated parent part carrying the category's mean axis: whichever was closer on the
-    training scans). `predict` applies exactly this.
+    training scans). Where the network reads many scans the other way round (a laptop turned
+    half round, base and lid swapped), it also learns that second frame mode and a classifier
+    that tells it; with a dozen training scans there are too few for one. `predict` applies
+    exactly this.
     """),
     code("""
     from opalign.categories import get_category
@@ -447,6 +450,10 @@ TRAINING = [
         source = "the network's joint head" if calibration.joint_source[j] >= 0 else "the calibrated parent part"
         print(f"joint {joint.parent}->{joint.child}: axis from {source}, "
               f"median training direction error {calibration.direction_error_deg[j]:.1f} deg")
+    second = calibration.second
+    print("second frame mode:", "none" if second is None else
+          f"{second.share:.0%} of the scans, rotation error {second.error_first_deg:.0f} -> "
+          f"{second.error_chosen_deg:.0f} deg")
     """),
     md("""
     ## 4. Evaluate on the test split
