@@ -11,9 +11,10 @@ from training scans with GT, what the paper's evaluation fixes:
 - for each joint, where its axis comes from: the network's joint head (its pivot and direction,
   predicted in the input frame), or the calibrated parent part carrying the training scans' mean
   canonical axis; the one with the smaller median direction error on the training scans;
-- where the network's frame is consistent only up to a discrete turn (the scans RANSAC left out
-  are more than 90 degrees off, :mod:`opalign.train.modes`), the second mode: those scans' own
-  labels and part offsets, and a classifier that tells a scan's mode from its parts' geometry.
+- where the network's frame is consistent only up to a discrete turn, or a part comes in two
+  variants (a door hinged on the left or on the right), so that a part of some scans is more
+  than 90 degrees off (:mod:`opalign.train.modes`), the second mode: those scans' own labels,
+  part offsets and joint axes, and a classifier that tells a scan's mode from its parts' geometry.
   It is kept only where five-fold cross-validation on the training scans says that it lowers
   their mean part rotation error (by :data:`MIN_SECOND_MODE_GAIN_DEG`).
 
@@ -49,8 +50,9 @@ from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fi
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
 FROM_PARTS = -1
 
-#: A training scan whose mean part rotation error under the first mode exceeds this (degrees)
-#: is in another mode: a frame turned by a near-symmetry, not a noisy one.
+#: A training scan with a part whose rotation error under the first mode exceeds this (degrees)
+#: is in another mode: a frame turned by a near-symmetry, or a door hinged on the other side,
+#: not a noisy one.
 OTHER_MODE_DEG = 90.0
 #: Fewest training scans (and share of them) that a second mode is fitted on.
 MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE = 10, 0.1
@@ -95,14 +97,18 @@ class SecondMode:
     """The network's other frame mode (module docstring; :mod:`opalign.train.modes`).
 
     parts: per-part offsets fitted on the training scans in that mode; net_labels (P,) int64:
-    the network label of each category part there; classifier: P(second mode) from the features
-    of :meth:`NetCalibration.mode_features`; share: the training scans in the second mode;
+    the network label of each category part there; axes_canon, pivots_canon (J, 3): the mean
+    joint axes and pivots of those scans (:class:`NetCalibration`; a door hinged on the other
+    side has its own); classifier: P(second mode) from the features of
+    :meth:`NetCalibration.mode_features`; share: the training scans in the second mode;
     error_first_deg, error_chosen_deg: their mean part rotation error under the first mode
     alone and under the mode the classifier chooses (cross-validated).
     """
 
     parts: Calibration
     net_labels: np.ndarray
+    axes_canon: np.ndarray
+    pivots_canon: np.ndarray
     classifier: ModeClassifier
     share: float
     error_first_deg: float
@@ -110,21 +116,27 @@ class SecondMode:
 
     def to_dict(self) -> dict:
         return {"parts": self.parts.to_dict(), "net_labels": [int(v) for v in self.net_labels],
+                "axes_canon": np.asarray(self.axes_canon, dtype=np.float64).tolist(),
+                "pivots_canon": np.asarray(self.pivots_canon, dtype=np.float64).tolist(),
                 "classifier": self.classifier.to_dict(), "share": float(self.share),
                 "error_first_deg": float(self.error_first_deg), "error_chosen_deg": float(self.error_chosen_deg)}
 
     @classmethod
-    def from_dict(cls, obj: dict, num_parts: int) -> "SecondMode":
+    def from_dict(cls, obj: dict, num_parts: int, num_joints: int) -> "SecondMode":
         try:
             parts = Calibration.from_dict(obj["parts"])
             labels = np.asarray(obj["net_labels"], dtype=np.int64)
+            axes = np.asarray(obj["axes_canon"], dtype=np.float64)
+            pivots = np.asarray(obj["pivots_canon"], dtype=np.float64)
             classifier = ModeClassifier.from_dict(obj["classifier"], 2 * num_parts * FEATURES_PER_PART)
             figures = [float(obj[k]) for k in ("share", "error_first_deg", "error_chosen_deg")]
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a second frame mode ({err})") from None
-        if parts.num_parts != num_parts or sorted(labels.tolist()) != list(range(num_parts)):
-            raise BadInputError(f"the second frame mode does not have {num_parts} parts")
-        return cls(parts, labels, classifier, *figures)
+        if (parts.num_parts != num_parts or sorted(labels.tolist()) != list(range(num_parts))
+                or axes.shape != (num_joints, 3) or pivots.shape != (num_joints, 3)
+                or not np.all(np.isfinite(axes)) or not np.all(np.isfinite(pivots))):
+            raise BadInputError(f"the second frame mode does not have {num_parts} parts and {num_joints} joints")
+        return cls(parts, labels, axes, pivots, classifier, *figures)
 
 
 @dataclass
@@ -171,7 +183,9 @@ class NetCalibration:
         and offsets when the classifier says so."""
         if self.second is None or self.second.classifier.probability(self.mode_features(obs)) <= 0.5:
             return self
-        return dataclasses.replace(self, parts=self.second.parts, net_labels=self.second.net_labels, second=None)
+        second = self.second
+        return dataclasses.replace(self, parts=second.parts, net_labels=second.net_labels,
+                                   axes_canon=second.axes_canon, pivots_canon=second.pivots_canon, second=None)
 
     @classmethod
     def from_dict(cls, obj: dict, category: Category) -> "NetCalibration":
@@ -193,7 +207,7 @@ class NetCalibration:
             raise BadInputError(f"the calibration does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
         second = obj.get("second_mode")
-        second = None if second is None else SecondMode.from_dict(second, P)
+        second = None if second is None else SecondMode.from_dict(second, P, J)
         return cls(parts, labels, source, axes, pivots, errors, second)
 
 
@@ -290,21 +304,38 @@ def _nominal_sign(directions: np.ndarray, nominal: Sequence[float]) -> np.ndarra
     return directions * signs[:, None]
 
 
-def _mean_part_errors(cal_parts: Calibration, net_labels: np.ndarray, observations, R_gt: np.ndarray
-                      ) -> np.ndarray:
-    """(S,) float64: each scan's mean part rotation error (degrees) under these labels and offsets."""
-    return np.array([rotation_error_deg(calibrated_parts(cal_parts, net_labels, o)[0], R).mean()
+def _canonical_axes(cat: Category, scans, observations, R_gt: np.ndarray, t_gt: np.ndarray, rows: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(axes (J, 3), pivots (J, 3)) float64: the mean GT joint axis (unit, signed like the nominal
+    axis) and pivot (network units) in the parent's canonical frame over the scans ``rows``."""
+    J = cat.num_joints
+    axes, pivots = np.zeros((J, 3)), np.zeros((J, 3))
+    for k, spec in enumerate(cat.joints):
+        R_parent = R_gt[rows, spec.parent]
+        d_gt = _unit(np.stack([np.asarray(scans[i].gt.joint_directions[k], dtype=np.float64) for i in rows]))
+        axes[k] = _unit(_nominal_sign(np.einsum("sji,sj->si", R_parent, d_gt), spec.axis).mean(axis=0))
+        pivot_n = np.stack([observations[i].norm.to_norm(scans[i].gt.joint_pivots[k]) for i in rows])
+        pivots[k] = np.einsum("sji,sj->si", R_parent, pivot_n - t_gt[rows, spec.parent]).mean(axis=0)
+    return axes, pivots
+
+
+def _part_errors(cal_parts: Calibration, net_labels: np.ndarray, observations, R_gt: np.ndarray
+                 ) -> np.ndarray:
+    """(S, P) float64: each scan's part rotation errors (degrees) under these labels and offsets."""
+    return np.stack([rotation_error_deg(calibrated_parts(cal_parts, net_labels, o)[0], R)
                      for o, R in zip(observations, R_gt)])
 
 
-def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, groups, seed: int
-                     ) -> SecondMode | None:
+def _fit_second_mode(first: NetCalibration, cat: Category, scans, observations, labels_gt, R_gt, t_gt, groups,
+                     seed: int) -> SecondMode | None:
     """The second frame mode of the training scans, or None where there is none worth keeping
     (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network units: the scans' GT poses;
-    groups (S,) int or None: each scan's object instance, for the cross-validation's folds."""
+    groups (S,) int or None: each scan's object instance, for the cross-validation's folds.
+    Where it is kept, ``first`` takes the joint axes and pivots of the first mode's scans."""
     S, P = R_gt.shape[:2]
-    error_first = _mean_part_errors(first.parts, first.net_labels, observations, R_gt)
-    other = np.flatnonzero(error_first > OTHER_MODE_DEG)
+    part_errors = _part_errors(first.parts, first.net_labels, observations, R_gt)
+    error_first = part_errors.mean(axis=1)
+    other = np.flatnonzero(part_errors.max(axis=1) > OTHER_MODE_DEG)
     if len(other) < max(MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE * S):
         return None
     votes = Counter(best_permutation(observations[i].estimate.labels, labels_gt[i], P) for i in other)
@@ -312,7 +343,7 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
     R_pred = np.stack([observations[i].estimate.R_cam_part[labels] for i in other])
     t_pred = np.stack([observations[i].estimate.t_cam_part[labels] for i in other])
     parts = calibrate_parts(R_pred, t_pred, R_gt[other], t_gt[other], seed=seed)
-    errors = np.stack([error_first, _mean_part_errors(parts, labels, observations, R_gt)], axis=1)
+    errors = np.stack([error_first, _part_errors(parts, labels, observations, R_gt).mean(axis=1)], axis=1)
     features = np.stack([_mode_features(first.parts, first.net_labels, parts, labels, o) for o in observations])
     in_second = errors[:, 1] < errors[:, 0]
     if in_second.all() or not in_second.any():
@@ -320,7 +351,10 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
     chosen = cross_validated_errors(features, errors, groups, seed=seed)
     if chosen.mean() > error_first.mean() - MIN_SECOND_MODE_GAIN_DEG:
         return None
-    return SecondMode(parts, labels, fit_classifier(features, in_second), float(in_second.mean()),
+    first.axes_canon, first.pivots_canon = _canonical_axes(cat, scans, observations, R_gt, t_gt,
+                                                           np.flatnonzero(~in_second))
+    axes, pivots = _canonical_axes(cat, scans, observations, R_gt, t_gt, np.flatnonzero(in_second))
+    return SecondMode(parts, labels, axes, pivots, fit_classifier(features, in_second), float(in_second.mean()),
                       float(error_first.mean()), float(chosen.mean()))
 
 
@@ -354,13 +388,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     parts = calibrate_parts(R_pred, t_pred, R_gt, t_gt, seed=seed)
 
     J = cat.num_joints
-    axes, pivots = np.zeros((J, 3)), np.zeros((J, 3))
-    for k, spec in enumerate(cat.joints):
-        R_parent = R_gt[:, spec.parent]
-        d_gt = _unit(np.stack([np.asarray(s.gt.joint_directions[k], dtype=np.float64) for s in scans]))
-        axes[k] = _unit(_nominal_sign(np.einsum("sji,sj->si", R_parent, d_gt), spec.axis).mean(axis=0))
-        pivot_n = np.stack([o.norm.to_norm(s.gt.joint_pivots[k]) for o, s in zip(observations, scans)])
-        pivots[k] = np.einsum("sji,sj->si", R_parent, pivot_n - t_gt[:, spec.parent]).mean(axis=0)
+    axes, pivots = _canonical_axes(cat, scans, observations, R_gt, t_gt, np.arange(len(scans)))
 
     # Score both axis sources on the training scans with the calibration just fitted.
     source = np.full(J, FROM_PARTS, dtype=np.int64)
@@ -388,7 +416,8 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     if second_mode:
         instances = [scan.instance for scan in scans]
         groups = None if None in instances else np.array(instances)
-        calibration.second = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, groups, seed)
+        calibration.second = _fit_second_mode(calibration, cat, scans, observations, labels_gt, R_gt, t_gt,
+                                              groups, seed)
     return calibration
 
 

@@ -3,11 +3,13 @@
 A self-supervised frame can be consistent across instances only up to a discrete turn. A
 suitcase's two shells or a laptop's two slabs, open at any angle, map onto each other by a half
 turn about the line that bisects them, and the network settles some scans one way and some the
-other (docs/limitations.md). The calibration's RANSAC fixes the majority's frame; a scan in the
-other mode is then wrong for every part at once, by about 180 degrees.
+other (docs/limitations.md). A washer's door is hinged on the left of some instances and on the
+right of others. The calibration's RANSAC fixes the majority's frame; a scan in the other mode
+is then wrong for every part at once, by about 180 degrees, or its door opens the wrong way.
 
 Under the wrong mode a part's visible points lie where that part's points never lie: the seen
-side of a shell faces the other way, a slab's thickness falls on the wrong side of its plane.
+side of a shell faces the other way, a slab's thickness falls on the wrong side of its plane, a
+door lies on the wrong side of the body.
 :func:`part_geometry` summarises where each part's points fall in its canonical frame, and a
 logistic regression (:class:`ModeClassifier`), fitted on the calibration scans (training GT, as
 the rest of the calibration), reads from the geometry under both modes which one a scan is in.

@@ -196,3 +196,24 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
         NetCalibration.from_dict(cal.to_dict(), get_category("basket"))
     with pytest.raises(BadInputError):
         NetCalibration.from_dict({"parts": {}}, get_category("laptop"))
+
+
+def test_a_second_mode_of_one_part_alone_is_found_too(laptop_train_30, laptop_test):
+    # As a door hinged on the other side: the base agrees in every scan, the lid's frame differs.
+    R_rc, t_rc = hidden_offsets(11)
+    net = StandIn(R_rc, t_rc, perm=[0, 1])
+    flip = Rotation.from_rotvec([0.0, 0.0, np.pi]).as_matrix()
+    other = (np.stack([R_rc[0], flip @ R_rc[1]]), t_rc.copy(), [0, 1])
+    train = calibration_scans(laptop_train_30)
+    for i, scan in enumerate(train):
+        net.learn(scan.points, scan.rows, scan.gt, other if i % 5 < 2 else None)
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
+    assert cal.second is not None
+    assert rotation_error_deg(cal.second.parts.R_rec_canon[1], other[0][1]) < 1e-5
+    assert rotation_error_deg(cal.second.parts.R_rec_canon[0], R_rc[0]) < 1e-5
+    for mode in (None, other):
+        for scan in calibration_scans(laptop_test):
+            net.learn(scan.points, scan.rows, scan.gt, mode)
+            parts, _, _ = assemble(cal, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
+            errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
+            assert np.all(errors < 1e-5)
