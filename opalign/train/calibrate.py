@@ -92,6 +92,13 @@ def observe(net, points: np.ndarray, num_points: int, seed: int) -> Observation:
                        {"sample": (sampled - start) * 1e3, "network": (done - sampled) * 1e3})
 
 
+def _mode_fits(parts: Calibration, labels: np.ndarray, axes: np.ndarray, pivots: np.ndarray, P: int, J: int
+               ) -> bool:
+    """Whether one mode's offsets, labels (a permutation) and finite axes and pivots fit P parts, J joints."""
+    return (parts.num_parts == P and sorted(labels.tolist()) == list(range(P)) and axes.shape == (J, 3)
+            and pivots.shape == (J, 3) and bool(np.all(np.isfinite(axes))) and bool(np.all(np.isfinite(pivots))))
+
+
 @dataclass
 class SecondMode:
     """The network's other frame mode (module docstring; :mod:`opalign.train.modes`).
@@ -100,7 +107,7 @@ class SecondMode:
     the network label of each category part there; axes_canon, pivots_canon (J, 3): the mean
     joint axes and pivots of those scans (:class:`NetCalibration`; a door hinged on the other
     side has its own); classifier: P(second mode) from the features of
-    :meth:`NetCalibration.mode_features`; share: the training scans in the second mode;
+    :func:`_mode_features`; share: the training scans in the second mode;
     error_first_deg, error_chosen_deg: their mean part rotation error under the first mode
     alone and under the mode the classifier chooses (cross-validated).
     """
@@ -132,9 +139,7 @@ class SecondMode:
             figures = [float(obj[k]) for k in ("share", "error_first_deg", "error_chosen_deg")]
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a second frame mode ({err})") from None
-        if (parts.num_parts != num_parts or sorted(labels.tolist()) != list(range(num_parts))
-                or axes.shape != (num_joints, 3) or pivots.shape != (num_joints, 3)
-                or not np.all(np.isfinite(axes)) or not np.all(np.isfinite(pivots))):
+        if not _mode_fits(parts, labels, axes, pivots, num_parts, num_joints):
             raise BadInputError(f"the second frame mode does not have {num_parts} parts and {num_joints} joints")
         return cls(parts, labels, axes, pivots, classifier, *figures)
 
@@ -173,17 +178,13 @@ class NetCalibration:
             "second_mode": None if self.second is None else self.second.to_dict(),
         }
 
-    def mode_features(self, obs: Observation) -> np.ndarray:
-        """(2 P FEATURES_PER_PART,) float64: :func:`opalign.train.modes.part_geometry` of the
-        observation under the first mode, then under the second (which must exist)."""
-        return _mode_features(self.parts, self.net_labels, self.second.parts, self.second.net_labels, obs)
-
     def for_observation(self, obs: Observation) -> "NetCalibration":
         """The one-mode calibration this observation is in: itself, or its second mode's labels
         and offsets when the classifier says so."""
-        if self.second is None or self.second.classifier.probability(self.mode_features(obs)) <= 0.5:
-            return self
         second = self.second
+        if second is None or second.classifier.probability(
+                _mode_features(self.parts, self.net_labels, second.parts, second.net_labels, obs)) <= 0.5:
+            return self
         return dataclasses.replace(self, parts=second.parts, net_labels=second.net_labels,
                                    axes_canon=second.axes_canon, pivots_canon=second.pivots_canon, second=None)
 
@@ -200,10 +201,9 @@ class NetCalibration:
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a calibration of the opalign method ({err})") from None
         P, J = category.num_parts, category.num_joints
-        if (parts.num_parts != P or sorted(labels.tolist()) != list(range(P)) or source.shape != (J,)
+        if (not _mode_fits(parts, labels, axes, pivots, P, J) or source.shape != (J,)
                 or source.min(initial=FROM_PARTS) < FROM_PARTS or source.max(initial=0) >= J
-                or axes.shape != (J, 3) or pivots.shape != (J, 3) or errors.shape != (J,)
-                or not np.all(np.isfinite(axes)) or not np.all(np.isfinite(pivots))):
+                or errors.shape != (J,)):
             raise BadInputError(f"the calibration does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
         second = obj.get("second_mode")
@@ -326,23 +326,31 @@ def _part_errors(cal_parts: Calibration, net_labels: np.ndarray, observations, R
                      for o, R in zip(observations, R_gt)])
 
 
+def _fit_mode(observations, labels_gt, R_gt: np.ndarray, t_gt: np.ndarray, rows: np.ndarray, seed: int
+              ) -> tuple[np.ndarray, Calibration]:
+    """(net_labels (P,) int64, part offsets) of the scans ``rows``: the most frequent best-IoU
+    label permutation, then RANSAC over those scans under it."""
+    P = R_gt.shape[1]
+    votes = Counter(best_permutation(observations[i].estimate.labels, labels_gt[i], P) for i in rows)
+    labels = np.array(votes.most_common(1)[0][0], dtype=np.int64)
+    R_pred = np.stack([observations[i].estimate.R_cam_part[labels] for i in rows])
+    t_pred = np.stack([observations[i].estimate.t_cam_part[labels] for i in rows])
+    return labels, calibrate_parts(R_pred, t_pred, R_gt[rows], t_gt[rows], seed=seed)
+
+
 def _fit_second_mode(first: NetCalibration, cat: Category, scans, observations, labels_gt, R_gt, t_gt, groups,
-                     seed: int) -> SecondMode | None:
-    """The second frame mode of the training scans, or None where there is none worth keeping
-    (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network units: the scans' GT poses;
-    groups (S,) int or None: each scan's object instance, for the cross-validation's folds.
-    Where it is kept, ``first`` takes the joint axes and pivots of the first mode's scans."""
-    S, P = R_gt.shape[:2]
+                     seed: int) -> tuple[SecondMode, np.ndarray] | None:
+    """(the second frame mode, in_second (S,) bool: the training scans in it), or None where
+    there is none worth keeping (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
+    units: the scans' GT poses; groups (S,) int or None: each scan's object instance, for the
+    cross-validation's folds."""
+    S = R_gt.shape[0]
     part_errors = _part_errors(first.parts, first.net_labels, observations, R_gt)
     error_first = part_errors.mean(axis=1)
     other = np.flatnonzero(part_errors.max(axis=1) > OTHER_MODE_DEG)
     if len(other) < max(MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE * S):
         return None
-    votes = Counter(best_permutation(observations[i].estimate.labels, labels_gt[i], P) for i in other)
-    labels = np.array(votes.most_common(1)[0][0], dtype=np.int64)
-    R_pred = np.stack([observations[i].estimate.R_cam_part[labels] for i in other])
-    t_pred = np.stack([observations[i].estimate.t_cam_part[labels] for i in other])
-    parts = calibrate_parts(R_pred, t_pred, R_gt[other], t_gt[other], seed=seed)
+    labels, parts = _fit_mode(observations, labels_gt, R_gt, t_gt, other, seed)
     errors = np.stack([error_first, _part_errors(parts, labels, observations, R_gt).mean(axis=1)], axis=1)
     features = np.stack([_mode_features(first.parts, first.net_labels, parts, labels, o) for o in observations])
     in_second = errors[:, 1] < errors[:, 0]
@@ -351,11 +359,10 @@ def _fit_second_mode(first: NetCalibration, cat: Category, scans, observations, 
     chosen = cross_validated_errors(features, errors, groups, seed=seed)
     if chosen.mean() > error_first.mean() - MIN_SECOND_MODE_GAIN_DEG:
         return None
-    first.axes_canon, first.pivots_canon = _canonical_axes(cat, scans, observations, R_gt, t_gt,
-                                                           np.flatnonzero(~in_second))
     axes, pivots = _canonical_axes(cat, scans, observations, R_gt, t_gt, np.flatnonzero(in_second))
-    return SecondMode(parts, labels, axes, pivots, fit_classifier(features, in_second), float(in_second.mean()),
-                      float(error_first.mean()), float(chosen.mean()))
+    second = SecondMode(parts, labels, axes, pivots, fit_classifier(features, in_second), float(in_second.mean()),
+                        float(error_first.mean()), float(chosen.mean()))
+    return second, in_second
 
 
 def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
@@ -377,15 +384,9 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         labels_gt.append(np.asarray(scan.gt.labels)[scan.rows[obs.rows]])
         if on_scan is not None:
             on_scan()
-    P = cat.num_parts
-    votes = Counter(best_permutation(o.estimate.labels, g, P) for o, g in zip(observations, labels_gt))
-    net_labels = np.array(votes.most_common(1)[0][0], dtype=np.int64)
-
-    R_pred = np.stack([o.estimate.R_cam_part[net_labels] for o in observations])
-    t_pred = np.stack([o.estimate.t_cam_part[net_labels] for o in observations])
     R_gt = np.stack([np.asarray(s.gt.part_rotations, dtype=np.float64) for s in scans])
     t_gt = np.stack([o.norm.to_norm(s.gt.part_translations) for o, s in zip(observations, scans)])
-    parts = calibrate_parts(R_pred, t_pred, R_gt, t_gt, seed=seed)
+    net_labels, parts = _fit_mode(observations, labels_gt, R_gt, t_gt, np.arange(len(scans)), seed)
 
     J = cat.num_joints
     axes, pivots = _canonical_axes(cat, scans, observations, R_gt, t_gt, np.arange(len(scans)))
@@ -416,8 +417,12 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     if second_mode:
         instances = [scan.instance for scan in scans]
         groups = None if None in instances else np.array(instances)
-        calibration.second = _fit_second_mode(calibration, cat, scans, observations, labels_gt, R_gt, t_gt,
-                                              groups, seed)
+        found = _fit_second_mode(calibration, cat, scans, observations, labels_gt, R_gt, t_gt, groups, seed)
+        if found is not None:
+            # Each mode keeps the joint axes and pivots of its own scans (a door hinged on the other side).
+            calibration.second, in_second = found
+            calibration.axes_canon, calibration.pivots_canon = _canonical_axes(
+                cat, scans, observations, R_gt, t_gt, np.flatnonzero(~in_second))
     return calibration
 
 
