@@ -17,6 +17,11 @@ from training scans with GT, what the paper's evaluation fixes:
   part offsets and joint axes, and a classifier that tells a scan's mode from its parts' geometry.
   It is kept only where five-fold cross-validation on the training scans says that it lowers
   their mean part rotation error (by :data:`MIN_SECOND_MODE_GAIN_DEG`).
+- the part template of the articulation search (:mod:`opalign.train.template`): the training
+  scans' GT parts at rest, and their hinges and state ranges. Predict takes the search's labels,
+  and its child poses and joint states, each only where instance-grouped cross-validation on the
+  training scans says it helps (:data:`MIN_TEMPLATE_IOU_GAIN`,
+  :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`).
 
 This module (called by the training loop's last step) is the only reader of training GT.
 :func:`observe` and :func:`assemble` are the predict path; calibration runs the same code, so
@@ -43,9 +48,10 @@ from ..categories import PRISMATIC, Category, get_category
 from ..data.normalise import Normalisation, sample_indices
 from ..errors import BadInputError
 from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
-from ..eval.metrics import best_permutation, direction_error_deg, rotation_error_deg
+from ..eval.metrics import best_permutation, direction_error_deg, part_ious, rotation_error_deg
 from ..methods.base import JointEstimate, PartPose
-from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, part_geometry
+from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, grouped_folds, part_geometry
+from .template import PartTemplate, build_template, fit_articulation
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
 FROM_PARTS = -1
@@ -59,6 +65,9 @@ MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE = 10, 0.1
 #: Cross-validated drop of the training scans' mean part rotation error (degrees) that a second
 #: mode must bring to be kept.
 MIN_SECOND_MODE_GAIN_DEG = 2.0
+#: Cross-validated gains that make predict take the articulation search's labels (mean part
+#: IoU), and its child poses and joint states (mean part rotation error, degrees).
+MIN_TEMPLATE_IOU_GAIN, MIN_TEMPLATE_ROTATION_GAIN_DEG = 0.01, 0.5
 
 
 @dataclass
@@ -157,6 +166,8 @@ class NetCalibration:
     pivots_canon (J, 3) float64: mean pivot in the parent's canonical frame, network units.
     direction_error_deg (J,) float64: training median direction error of the chosen source.
     second: the second frame mode, or None (one mode, or a model calibrated before modes).
+    template: the articulation search's part template (its flags say what predict takes of
+        it), or None (a model calibrated before it, or too few instances).
     """
 
     parts: Calibration
@@ -166,6 +177,7 @@ class NetCalibration:
     pivots_canon: np.ndarray
     direction_error_deg: np.ndarray
     second: SecondMode | None = None
+    template: PartTemplate | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -176,6 +188,7 @@ class NetCalibration:
             "pivots_canon": np.asarray(self.pivots_canon, dtype=np.float64).tolist(),
             "direction_error_deg": np.asarray(self.direction_error_deg, dtype=np.float64).tolist(),
             "second_mode": None if self.second is None else self.second.to_dict(),
+            "template": None if self.template is None else self.template.to_dict(),
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
@@ -208,7 +221,9 @@ class NetCalibration:
                                 f"({P} parts, {J} joints)")
         second = obj.get("second_mode")
         second = None if second is None else SecondMode.from_dict(second, P, J)
-        return cls(parts, labels, source, axes, pivots, errors, second)
+        template = obj.get("template")
+        template = None if template is None else PartTemplate.from_dict(template, category)
+        return cls(parts, labels, source, axes, pivots, errors, second, template)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -256,46 +271,67 @@ def _mode_features(first_parts: Calibration, first_labels: np.ndarray, second_pa
     return np.concatenate(features)
 
 
+def _network_joint(cal: NetCalibration, k: int, spec, obs: Observation, R: np.ndarray, t: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, float]:
+    """(pivot (3,), direction (3,), state) of joint k from the calibrated source and parts
+    (:func:`assemble`), the direction signed like the parent's calibrated nominal axis."""
+    est = obs.estimate
+    R_p = R[spec.parent]
+    nominal = R_p @ cal.axes_canon[k]
+    j = None
+    if cal.joint_source[k] != FROM_PARTS:
+        j = _find_net_joint(est, cal.net_labels[spec.parent], cal.net_labels[spec.child])
+    if j is None:
+        direction = nominal
+        pivot = R_p @ (obs.norm.scale * cal.pivots_canon[k]) + t[spec.parent]
+    else:
+        direction = _unit(np.asarray(est.directions[j], dtype=np.float64))
+        pivot = obs.norm.pivot_from_norm(est.pivots[j])
+    if direction @ nominal < 0:
+        direction = -direction
+    axis_canon = R_p.T @ direction
+    if spec.type == PRISMATIC:
+        state = float(axis_canon @ (R_p.T @ (t[spec.child] - t[spec.parent])))
+    else:
+        state = _twist(R_p.T @ R[spec.child], axis_canon)
+    return pivot, direction, state
+
+
 def assemble(cal: NetCalibration, category: Category, obs: Observation
              ) -> tuple[list[PartPose], list[JointEstimate], np.ndarray]:
     """Parts, joints and the sample's labels (n,) int64, category order, scan frame.
 
-    Joints: the axis from the calibrated source (module docstring), its direction signed like
-    the parent's calibrated nominal axis; the state is read off the calibrated parts' relative
-    pose (the twist about the axis, or the shift along it, metres), and where the category's
-    states are never negative a negative state flips the direction with it (SPEC section 1: a
-    positive state opens the part). A calibration with a second mode first picks the observation's
-    (:meth:`NetCalibration.for_observation`).
+    A calibration with a second mode first picks the observation's
+    (:meth:`NetCalibration.for_observation`). Joints: the axis from the calibrated source (module
+    docstring), its direction signed like the parent's calibrated nominal axis; the state is read
+    off the calibrated parts' relative pose (the twist about the axis, or the shift along it,
+    metres). A calibration with a part template then runs the articulation search from the
+    root part's calibrated pose and takes its labels, and its child poses and joints, where the
+    calibration kept them. Where the category's states are never negative a negative state
+    flips the direction with it (SPEC section 1: a positive state opens the part).
     """
     cal = cal.for_observation(obs)
-    est = obs.estimate
     R, t = calibrated_parts(cal.parts, cal.net_labels, obs)
+    labels = np.argsort(cal.net_labels)[obs.estimate.labels]
+    template = cal.template
+    used = template is not None and (template.use_labels or template.use_poses)
+    found = fit_articulation(template, category, R[0], t[0], obs.sample) if used else None
+    searched = found is not None and template.use_poses
+    if found is not None and template.use_labels:
+        labels = found.labels
+    if searched:
+        R, t = found.R, found.t
     parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
     joints = []
     for k, spec in enumerate(category.joints):
-        R_p = R[spec.parent]
-        nominal = R_p @ cal.axes_canon[k]
-        j = None
-        if cal.joint_source[k] != FROM_PARTS:
-            j = _find_net_joint(est, cal.net_labels[spec.parent], cal.net_labels[spec.child])
-        if j is None:
-            direction = nominal
-            pivot = R_p @ (obs.norm.scale * cal.pivots_canon[k]) + t[spec.parent]
+        if searched:
+            pivot, direction, state = found.pivots[k], found.directions[k], float(found.states[k])
         else:
-            direction = _unit(np.asarray(est.directions[j], dtype=np.float64))
-            pivot = obs.norm.pivot_from_norm(est.pivots[j])
-        if direction @ nominal < 0:
-            direction = -direction
-        axis_canon = R_p.T @ direction
-        if spec.type == PRISMATIC:
-            state = float(axis_canon @ (R_p.T @ (t[spec.child] - t[spec.parent])))
-        else:
-            state = _twist(R_p.T @ R[spec.child], axis_canon)
+            pivot, direction, state = _network_joint(cal, k, spec, obs, R, t)
         if spec.state_range[0] >= 0 and state < 0:
             direction, state = -direction, -state
         joints.append(JointEstimate(spec.parent, spec.child, spec.type, pivot, _unit(direction), state))
-    category_of_net = np.argsort(cal.net_labels)
-    return parts, joints, category_of_net[est.labels]
+    return parts, joints, labels
 
 
 def _nominal_sign(directions: np.ndarray, nominal: Sequence[float]) -> np.ndarray:
@@ -365,14 +401,77 @@ def _fit_second_mode(first: NetCalibration, cat: Category, scans, observations, 
     return second, in_second
 
 
+def _canonical_gt(cat: Category, scans) -> tuple[list, np.ndarray, np.ndarray, np.ndarray]:
+    """The scans' GT at rest, canonical frame, metres, as :func:`opalign.train.template.build_template`
+    takes it: (part points: S lists of P arrays (m, 3), axes (S, J, 3) unit signed like the nominal
+    axes, pivots (S, J, 3) in the parent's frame, states (S, J) signed like the axes)."""
+    S, J = len(scans), cat.num_joints
+    points, axes, pivots, states = [], np.zeros((S, J, 3)), np.zeros((S, J, 3)), np.zeros((S, J))
+    for i, scan in enumerate(scans):
+        labels = np.asarray(scan.gt.labels)[scan.rows]
+        R = np.asarray(scan.gt.part_rotations, dtype=np.float64)
+        t = np.asarray(scan.gt.part_translations, dtype=np.float64)
+        points.append([(scan.points[labels == p] - t[p]) @ R[p] for p in range(cat.num_parts)])
+        for k, spec in enumerate(cat.joints):
+            R_p, t_p = R[spec.parent], t[spec.parent]
+            axis = _nominal_sign(_unit(R_p.T @ np.asarray(scan.gt.joint_directions[k], dtype=np.float64))[None],
+                                 spec.axis)[0]
+            axes[i, k] = axis
+            pivots[i, k] = R_p.T @ (np.asarray(scan.gt.joint_pivots[k], dtype=np.float64) - t_p)
+            if spec.type == PRISMATIC:
+                states[i, k] = axis @ (R_p.T @ (t[spec.child] - t_p))
+            else:
+                states[i, k] = _twist(R_p.T @ R[spec.child], axis)
+    return points, axes, pivots, states
+
+
+def _template_of(cat: Category, gt: tuple, rows: np.ndarray, seed: int) -> PartTemplate:
+    points, axes, pivots, states = gt
+    per_part = [[points[i][p] for i in rows] for p in range(cat.num_parts)]
+    return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed)
+
+
+def _fit_template(cal: NetCalibration, cat: Category, scans, observations, labels_gt, groups, seed: int
+                  ) -> PartTemplate | None:
+    """The part template of all the scans, with the uses that instance-grouped cross-validation
+    on them supports (module docstring; possibly neither, which the record then shows), or None
+    with fewer than two instances to cross-validate on."""
+    gt = _canonical_gt(cat, scans)
+    S, P = len(scans), cat.num_parts
+    fold = grouped_folds(S, groups, seed=seed)
+    iou, rotation = np.zeros((S, 2)), np.zeros((S, 2))
+    for k in np.unique(fold):
+        train = np.flatnonzero(fold != k)
+        if len(train) == 0:
+            return None
+        template = _template_of(cat, gt, train, seed)
+        for i in np.flatnonzero(fold == k):
+            obs, scan = observations[i], scans[i]
+            mode = cal.for_observation(obs)
+            R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
+            found = fit_articulation(template, cat, R[0], t[0], obs.sample)
+            R_gt = np.asarray(scan.gt.part_rotations, dtype=np.float64)
+            rotation[i] = rotation_error_deg(R, R_gt).mean(), rotation_error_deg(found.R, R_gt).mean()
+            iou[i] = (part_ious(np.argsort(mode.net_labels)[obs.estimate.labels], labels_gt[i], P).mean(),
+                      part_ious(found.labels, labels_gt[i], P).mean())
+    use_labels = bool(iou[:, 1].mean() >= iou[:, 0].mean() + MIN_TEMPLATE_IOU_GAIN)
+    use_poses = bool(rotation[:, 1].mean() <= rotation[:, 0].mean() - MIN_TEMPLATE_ROTATION_GAIN_DEG)
+    template = _template_of(cat, gt, np.arange(S), seed)
+    template.use_labels, template.use_poses = use_labels, use_poses
+    template.cross_validated = {"iou": iou.mean(axis=0).tolist(), "rotation_deg": rotation.mean(axis=0).tolist()}
+    return template
+
+
 def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
-                  on_scan: Callable[[], None] | None = None, second_mode: bool = True) -> NetCalibration:
+                  on_scan: Callable[[], None] | None = None, second_mode: bool = True,
+                  template: bool = True) -> NetCalibration:
     """Calibrate a trained network on training scans with GT (the module docstring's steps).
 
     scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
     into the scan's points, its GT); num_points, seed: the predict sampling. ``on_scan`` is
-    called after each scan's prediction. ``second_mode``: look for a second frame mode (False:
-    the paper's one-mode calibration).
+    called after each scan's prediction. ``second_mode``: look for a second frame mode;
+    ``template``: fit the articulation search's part template (both False: the paper's
+    calibration).
     """
     cat = get_category(category)
     if not scans:
@@ -414,15 +513,17 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
                       f"on a part's frame; the network's frame is not yet consistent", RuntimeWarning,
                       stacklevel=2)
     calibration = NetCalibration(parts, net_labels, source, axes, pivots, errors)
+    instances = [scan.instance for scan in scans]
+    groups = None if None in instances else np.array(instances)
     if second_mode:
-        instances = [scan.instance for scan in scans]
-        groups = None if None in instances else np.array(instances)
         found = _fit_second_mode(calibration, cat, scans, observations, labels_gt, R_gt, t_gt, groups, seed)
         if found is not None:
             # Each mode keeps the joint axes and pivots of its own scans (a door hinged on the other side).
             calibration.second, in_second = found
             calibration.axes_canon, calibration.pivots_canon = _canonical_axes(
                 cat, scans, observations, R_gt, t_gt, np.flatnonzero(~in_second))
+    if template:
+        calibration.template = _fit_template(calibration, cat, scans, observations, labels_gt, groups, seed)
     return calibration
 
 

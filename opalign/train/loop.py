@@ -362,6 +362,7 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
             None if result.calibration is None
             else [float(v) for v in result.calibration.direction_error_deg]),
         "calibration_second_mode": second_mode_record(result.calibration),
+        "calibration_template": template_record(result.calibration),
     }
 
 
@@ -376,5 +377,18 @@ def second_mode_record(calibration) -> dict | None:
             "error_chosen_deg": round(second.error_chosen_deg, 2)}
 
 
+def template_record(calibration) -> dict | None:
+    """The calibration's part template for a model's record: what predict takes of the search
+    and the cross-validated figures behind it ([network, search] mean part IoU and rotation
+    error, degrees); None without one."""
+    template = None if calibration is None else calibration.template
+    if template is None:
+        return None
+    figures = template.cross_validated or {}
+    return {"use_labels": template.use_labels, "use_poses": template.use_poses,
+            **{f"cross_validated_{k}": [round(v, 3) for v in figures[k]] for k in ("iou", "rotation_deg")
+               if k in figures}}
+
+
 __all__ = ["PREDICT_SEED", "TrainResult", "load_training_set", "run_record", "second_mode_record", "train",
-           "train_model", "train_on_set", "training_checkpoint_path"]
+           "template_record", "train_model", "train_on_set", "training_checkpoint_path"]

@@ -25,7 +25,8 @@ import numpy as np
 
 from ..errors import BadInputError, ShapeError
 
-__all__ = ["FEATURES_PER_PART", "ModeClassifier", "cross_validated_errors", "fit_classifier", "part_geometry"]
+__all__ = ["FEATURES_PER_PART", "ModeClassifier", "cross_validated_errors", "fit_classifier", "grouped_folds",
+           "part_geometry"]
 
 #: Per part: the 5 % and 95 % quantiles and the mean of each canonical coordinate, and its share of points.
 FEATURES_PER_PART = 10
@@ -120,6 +121,17 @@ def fit_classifier(features: np.ndarray, second: np.ndarray, strength: float = 1
     return ModeClassifier(mean, scale, model.coef_[0].astype(np.float64), float(model.intercept_[0]))
 
 
+def grouped_folds(num_scans: int, groups: np.ndarray | None = None, folds: int = 5, seed: int = 0
+                  ) -> np.ndarray:
+    """(S,) int64: each scan's fold, a seeded shuffle of the groups (S,) (one object instance's
+    scans share a fold; without groups, of the scans), at most ``folds`` of them."""
+    _, group = np.unique(np.arange(num_scans) if groups is None else np.asarray(groups), return_inverse=True)
+    if group.shape != (num_scans,):
+        raise ShapeError("groups", f"({num_scans},)", np.shape(groups))
+    count = group.max() + 1
+    return (np.random.default_rng(seed).permutation(count) % max(1, min(folds, count)))[group]
+
+
 def cross_validated_errors(features: np.ndarray, errors: np.ndarray, groups: np.ndarray | None = None,
                            folds: int = 5, seed: int = 0, strength: float = 1.0) -> np.ndarray:
     """(S,) float64: each scan's error under the mode a classifier fitted WITHOUT its fold chooses.
@@ -135,11 +147,7 @@ def cross_validated_errors(features: np.ndarray, errors: np.ndarray, groups: np.
     S = X.shape[0]
     if E.shape != (S, 2):
         raise ShapeError("errors", f"({S}, 2)", E.shape)
-    _, group = np.unique(np.arange(S) if groups is None else np.asarray(groups), return_inverse=True)
-    if group.shape != (S,):
-        raise ShapeError("groups", f"({S},)", np.shape(groups))
-    count = group.max() + 1
-    fold = (np.random.default_rng(seed).permutation(count) % max(1, min(folds, count)))[group]
+    fold = grouped_folds(S, groups, folds, seed)
     second = E[:, 1] < E[:, 0]
     chosen = np.empty(S)
     for k in np.unique(fold):

@@ -155,6 +155,8 @@ def test_calibration_learns_a_second_frame_mode_and_assemble_picks_it(laptop_tra
         net.learn(scan.points, scan.rows, scan.gt, turned if second else None)
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
     assert np.all(rotation_error_deg(cal.parts.R_rec_canon, R_rc) < 1e-6)
+    # A stand-in whose part level is exact gains nothing from the search: predict takes nothing of it.
+    assert cal.template is not None and not (cal.template.use_labels or cal.template.use_poses)
     assert cal.second is not None
     np.testing.assert_array_equal(cal.second.net_labels, [1, 0])
     np.testing.assert_allclose(rotation_error_deg(cal.second.parts.R_rec_canon, turned[0]),
@@ -188,8 +190,12 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
     back = NetCalibration.from_dict(cal.to_dict(), get_category("laptop"))
     assert back.to_dict() == cal.to_dict()
     # A model calibrated before frame modes has no "second_mode" key: it loads with one mode.
-    older = {k: v for k, v in cal.to_dict().items() if k != "second_mode"}
-    assert NetCalibration.from_dict(older, get_category("laptop")).second is None
+    # These eight scans show one laptop: nothing to cross-validate the part template on.
+    assert cal.template is None
+    # A model calibrated before frame modes and templates has neither key: it loads without them.
+    older = {k: v for k, v in cal.to_dict().items() if k not in ("second_mode", "template")}
+    back = NetCalibration.from_dict(older, get_category("laptop"))
+    assert back.second is None and back.template is None
     from opalign.errors import BadInputError
 
     with pytest.raises(BadInputError, match="basket"):
@@ -217,3 +223,48 @@ def test_a_second_mode_of_one_part_alone_is_found_too(laptop_train_30, laptop_te
             parts, _, _ = assemble(cal, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
             errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
             assert np.all(errors < 1e-5)
+
+
+def test_the_search_takes_over_where_the_part_level_sees_no_lid(laptop_train_30, laptop_test):
+    # The stand-in's object frame is right, but its part level reports the lid shut on the base
+    # and every point on the base: the part template's search must find the lid.
+    R_rc, t_rc = hidden_offsets(13)
+    net = StandIn(R_rc, t_rc, perm=[0, 1])
+    cat = get_category("laptop")
+
+    def learn(scan):
+        net.learn(scan.points, scan.rows, scan.gt)
+        answer = net.predict(observe_input(scan))
+        # The lid's answer in the network frame is the base's (R_rc equal for both, below).
+        answer.R_cam_part[1], answer.t_cam_part[1] = answer.R_cam_part[0], answer.t_cam_part[0]
+        answer.labels = np.zeros_like(answer.labels)
+
+    net.R_rc, net.t_rc = np.stack([R_rc[0]] * 2), np.stack([t_rc[0]] * 2)
+    train = calibration_scans(laptop_train_30)
+    for scan in train:
+        learn(scan)
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
+    assert cal.template is not None and cal.template.use_labels and cal.template.use_poses
+    iou, rotation = cal.template.cross_validated["iou"], cal.template.cross_validated["rotation_deg"]
+    assert iou[1] > iou[0] + 0.2 and rotation[1] < rotation[0] - 10
+    assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).template is None
+    back = NetCalibration.from_dict(cal.to_dict(), cat)
+    # Unseen instances, 128 points, a template pooled from 30 scans of other laptops whose hinges
+    # sit elsewhere: the lid comes within about 10 degrees (9 and 10 on two of these scans).
+    for scan in calibration_scans(laptop_test):
+        learn(scan)
+        obs = observe(net, scan.points, NUM_POINTS, SEED)
+        parts, (joint,), labels = assemble(back, cat, obs)
+        errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
+        assert errors[0] < 1e-5 and errors[1] < 12.0
+        assert joint.state == pytest.approx(scan.gt.joint_states[0], abs=np.radians(12.0))
+        assert direction_error_deg(joint.direction, scan.gt.joint_directions[0]) < 5.0
+        gt_labels = scan.gt.labels[scan.rows][obs.rows]
+        keep = gt_labels >= 0
+        assert np.mean(labels[keep] == gt_labels[keep]) > 0.9
+
+
+def observe_input(scan):
+    """The normalised cloud that ``observe`` feeds the network for this scan."""
+    sample = scan.points[sample_indices(scan.points.shape[0], NUM_POINTS, SEED)]
+    return Normalisation.from_points(sample).to_norm(sample).astype(np.float32)

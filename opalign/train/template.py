@@ -1,0 +1,262 @@
+"""The calibrated part template, and the articulation search that fits it at predict.
+
+The network's object frame is good on most scans of most categories, its part level much less
+so where the moving part is small (a door holds 13-14 % of a washer's or an oven's points): the
+segmentation and the joint state go first. With the root part's calibrated pose fixed, each
+joint has one unknown left, its state (and, where a category's instances differ there, which
+of a few hinges it turns about). The search tries them all: each child part of a template,
+pooled from the training scans' GT parts in the canonical frame (the calibration, the only GT
+reader, builds it), is moved through a grid of states about each hinge hypothesis, and the
+state whose moved template explains the observed points best (a truncated chamfer cost,
+:mod:`opalign.kernels.grid`) wins; a finer grid around it follows, and every joint is searched
+twice in turn, so that two moving parts settle together. Each observed point then takes the
+label of the part that explains it best.
+
+Units: metres (scans are metric, SPEC section 1); canonical frame, rest state. Column vectors,
+x = R q + t.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from ..categories import PRISMATIC, Category
+from ..errors import BadInputError
+from ..kernels.grid import NearestGrid
+from ..kernels.joints import rodrigues
+
+#: Template points kept per part (a seeded subsample of one point per grid cell).
+TEMPLATE_POINTS = 4096
+#: Grid cell, and the cost's length scale tau, as fractions of the template's largest extent.
+#: Of tau = 0.02, 0.04 and 0.08, the last gave the best cross-validated IoU on 6 of the 8
+#: shipped models tried (calibration figures, docs/results.md).
+CELL_FRACTION, TAU_FRACTION = 1.0 / 64.0, 0.08
+#: States tried per hinge hypothesis (coarse), then around the best one (fine); search rounds
+#: where a category has several joints (with one, a second round would repeat the first).
+COARSE_STATES, FINE_STATES, ROUNDS = 32, 9, 2
+#: Observed points the search's costs run on (an even subset of them; all get labels).
+SEARCH_POINTS = 512
+#: Share of the states' range added on each side of the training scans' range.
+STATE_PAD = 0.1
+#: Two hinge clusters are two hypotheses when each holds this share of the training scans and
+#: their pivots (across the axis) are this far apart, as a fraction of the largest extent.
+MIN_HINGE_SHARE, MIN_HINGE_SEPARATION = 0.1, 0.05
+
+
+@dataclass
+class PartTemplate:
+    """What the articulation search needs of a category, in its canonical frame, metres.
+
+    parts: P arrays (M_p, 3) float32, each part's points at rest. axes[k] (H_k, 3) unit and
+    pivots[k] (H_k, 3) float64: joint k's hinge hypotheses in its parent's frame (the axis signed
+    like the category's nominal one; a prismatic joint's pivot is unused). states (J, 2)
+    float64: the range of states searched (radians or metres, signed like the axes).
+    use_labels, use_poses: whether predict takes the search's labels and its child poses and
+    joint states (the calibration keeps each only where cross-validation says it helps).
+    cross_validated: the calibration's figures behind those choices, {"iou": [network, search],
+    "rotation_deg": [network, search]} (mean part IoU and rotation error), or None.
+    """
+
+    parts: list
+    axes: list
+    pivots: list
+    states: np.ndarray
+    use_labels: bool = True
+    use_poses: bool = True
+    cross_validated: dict | None = None
+    _setup: tuple | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def extent(self) -> float:
+        """Largest side (metres) of the box around all parts."""
+        allpts = np.concatenate(self.parts)
+        return float((allpts.max(axis=0) - allpts.min(axis=0)).max())
+
+    def search_setup(self, category: Category) -> tuple[list[NearestGrid], float, list]:
+        """(one :class:`NearestGrid` per part, tau, per joint and hinge the child -> parent
+        motions (R (G, 3, 3), t (G, 3)) at the coarse states), built at first use (tens of ms)."""
+        if self._setup is None:
+            extent = self.extent
+            tau = TAU_FRACTION * extent
+            # Beyond 2 tau from a part the cost is within 2 % of its cap: no need to reach further.
+            grids = [NearestGrid(p, CELL_FRACTION * extent, 2.0 * tau) for p in self.parts]
+            coarse = [[_motion(spec.type, a, c, np.linspace(*self.states[k], COARSE_STATES))
+                       for a, c in zip(self.axes[k], self.pivots[k])] for k, spec in enumerate(category.joints)]
+            self._setup = grids, tau, coarse
+        return self._setup
+
+    def to_dict(self) -> dict:
+        return {"parts": [np.asarray(p, dtype=np.float64).round(5).tolist() for p in self.parts],
+                "axes": [np.asarray(a).tolist() for a in self.axes],
+                "pivots": [np.asarray(c).tolist() for c in self.pivots],
+                "states": np.asarray(self.states).tolist(),
+                "use_labels": bool(self.use_labels), "use_poses": bool(self.use_poses),
+                "cross_validated": self.cross_validated}
+
+    @classmethod
+    def from_dict(cls, obj: dict, category: Category) -> "PartTemplate":
+        """Inverse of :meth:`to_dict`, checked against ``category``; BadInputError if malformed."""
+        P, J = category.num_parts, category.num_joints
+        try:
+            parts = [np.asarray(p, dtype=np.float32).reshape(-1, 3) for p in obj["parts"]]
+            axes = [np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in obj["axes"]]
+            pivots = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in obj["pivots"]]
+            states = np.asarray(obj["states"], dtype=np.float64)
+            flags = bool(obj["use_labels"]), bool(obj["use_poses"])
+            figures = obj.get("cross_validated")
+            figures = None if figures is None else {k: [float(v) for v in figures[k]] for k in ("iou", "rotation_deg")}
+        except (KeyError, TypeError, ValueError) as err:
+            raise BadInputError(f"not a part template ({err})") from None
+        arrays = parts + axes + pivots + [states]
+        if (len(parts) != P or len(axes) != J or len(pivots) != J or states.shape != (J, 2)
+                or any(len(p) == 0 for p in parts) or any(len(a) == 0 or a.shape != c.shape
+                                                          for a, c in zip(axes, pivots))
+                or not all(np.isfinite(a).all() for a in arrays)
+                or not all(np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6) for a in axes)):
+            raise BadInputError(f"the part template does not fit category {category.name!r} "
+                                f"({P} parts, {J} joints)")
+        return cls(parts, axes, pivots, states, *flags, figures)
+
+
+def _thin(points: np.ndarray, cell: float, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(<= n, 3) float32: one point per occupied cell of side ``cell``, then at most n of them."""
+    _, first = np.unique(np.floor(points / cell).astype(np.int64), axis=0, return_index=True)
+    kept = points[np.sort(first)]
+    if len(kept) > n:
+        kept = kept[np.sort(rng.choice(len(kept), n, replace=False))]
+    return kept.astype(np.float32)
+
+
+def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(axes (H, 3), pivots (H, 3)): one or two hinge hypotheses from the scans' canonical axes
+    (S, 3) unit and pivots (S, 3): two where the pivots (across the mean axis) form two clusters
+    of at least MIN_HINGE_SHARE each, MIN_HINGE_SEPARATION * extent apart (a door hinged on
+    the left or on the right)."""
+    from sklearn.cluster import KMeans
+
+    mean_axis = axes.mean(axis=0) / np.linalg.norm(axes.mean(axis=0))
+    across = pivots - np.outer(pivots @ mean_axis, mean_axis)
+
+    def summary(rows):
+        a = axes[rows].mean(axis=0)
+        return a / np.linalg.norm(a), pivots[rows].mean(axis=0)
+
+    whole = summary(np.arange(len(axes)))
+    if len(axes) >= 2 * max(1, int(np.ceil(MIN_HINGE_SHARE * len(axes)))) and np.ptp(across, axis=0).max() > 0:
+        split = KMeans(2, n_init=5, random_state=seed).fit(across).labels_
+        share = min(split.mean(), 1.0 - split.mean())
+        a0, c0 = summary(split == 0)
+        a1, c1 = summary(split == 1)
+        gap = np.linalg.norm(across[split == 0].mean(axis=0) - across[split == 1].mean(axis=0))
+        if share >= MIN_HINGE_SHARE and gap >= MIN_HINGE_SEPARATION * extent:
+            return np.stack([a0, a1]), np.stack([c0, c1])
+    return whole[0][None], whole[1][None]
+
+
+def build_template(category: Category, part_points: list, axes: np.ndarray, pivots: np.ndarray,
+                   states: np.ndarray, seed: int = 0) -> PartTemplate:
+    """The template of training scans' GT, canonical frame, metres.
+
+    part_points: P lists of (m, 3) arrays, each scan's points of that part at rest; axes
+    (S, J, 3) unit, signed like the nominal axes; pivots (S, J, 3) in the parent's frame; states
+    (S, J) signed like the axes.
+    """
+    rng = np.random.default_rng(seed)
+    pooled = [np.concatenate(chunks) if chunks else np.zeros((0, 3)) for chunks in part_points]
+    if any(len(p) == 0 for p in pooled):
+        raise BadInputError("a part template needs training points of every part")
+    allpts = np.concatenate(pooled)
+    extent = float((allpts.max(axis=0) - allpts.min(axis=0)).max())
+    parts = [_thin(p, CELL_FRACTION * extent, TEMPLATE_POINTS, rng) for p in pooled]
+    hinge_axes, hinge_pivots = [], []
+    ranges = np.zeros((category.num_joints, 2))
+    for k in range(category.num_joints):
+        a, c = _hinges(axes[:, k], pivots[:, k], extent, seed)
+        hinge_axes.append(a)
+        hinge_pivots.append(c)
+        lo, hi = float(states[:, k].min()), float(states[:, k].max())
+        pad = STATE_PAD * max(hi - lo, 1e-6)
+        ranges[k] = lo - pad, hi + pad
+    return PartTemplate(parts, hinge_axes, hinge_pivots, ranges)
+
+
+def _motion(joint_type: str, axis: np.ndarray, pivot: np.ndarray, states: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """(R (K, 3, 3), t (K, 3)): the child-to-parent motion x = R q + t at each state (K,)."""
+    if joint_type == PRISMATIC:
+        return np.broadcast_to(np.eye(3), (len(states), 3, 3)).copy(), states[:, None] * axis
+    R = rodrigues(np.broadcast_to(axis, (len(states), 3)), states)
+    return R, pivot - R @ pivot
+
+
+def _inverse(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R^T, -R^T t) of motions R (K, 3, 3), t (K, 3)."""
+    R_inv = np.swapaxes(R, -1, -2)
+    return R_inv, -np.einsum("kij,kj->ki", R_inv, t)
+
+
+@dataclass
+class Articulation:
+    """What the search found, scan frame. R (P, 3, 3), t (P, 3): part poses (the root's as
+    given); pivots, directions (J, 3), states (J,): the joints, direction signed like the
+    template's axis; labels (n,) int64: the part explaining each observed point best."""
+
+    R: np.ndarray
+    t: np.ndarray
+    pivots: np.ndarray
+    directions: np.ndarray
+    states: np.ndarray
+    labels: np.ndarray
+
+
+def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndarray, t_root: np.ndarray,
+                     points: np.ndarray) -> Articulation:
+    """The search of the module docstring: points (n, 3) scan frame, metres; R_root (3, 3),
+    t_root (3,): the root part's pose (canonical -> scan). Every joint's parent must come before
+    its child in the category's joint order, the root being part 0."""
+    grids, tau, coarse = template.search_setup(category)
+    P, J = category.num_parts, category.num_joints
+    q = ((np.asarray(points, dtype=np.float64) - t_root) @ R_root).astype(np.float32)
+    rows = np.unique(np.linspace(0, len(q) - 1, min(len(q), SEARCH_POINTS)).astype(np.int64))
+    q_search = np.ascontiguousarray(q[rows])
+    # Each part's motion into the root's canonical frame: x_root = M_R[p] q_p + M_t[p].
+    M_R = np.broadcast_to(np.eye(3), (P, 3, 3)).copy()
+    M_t = np.zeros((P, 3))
+    sqd = np.full((P, len(q)), np.inf, dtype=np.float32)
+    sqd[0] = grids[0].query(q)[1]
+    found = [(0, 0.0)] * J
+
+    def costs(k: int, floor: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+        # Joint k's child moved by the motions (R, t) into its parent's frame, then the root's.
+        spec = category.joints[k]
+        R = M_R[spec.parent] @ R
+        t = t @ M_R[spec.parent].T + M_t[spec.parent]
+        return grids[spec.child].motion_costs(q_search, floor, *_inverse(R, t), tau)
+
+    for _ in range(ROUNDS if J > 1 else 1):
+        for k, spec in enumerate(category.joints):
+            floor = np.delete(sqd[:, rows], spec.child, axis=0).min(axis=0)
+            tried = [costs(k, floor, *motions) for motions in coarse[k]]
+            h, i = np.unravel_index(int(np.argmin(tried)), (len(tried), COARSE_STATES))
+            axis, pivot = template.axes[k][h], template.pivots[k][h]
+            lo, hi = template.states[k]
+            step = (hi - lo) / (COARSE_STATES - 1)
+            fine = lo + i * step + np.linspace(-step, step, FINE_STATES)
+            state = float(fine[int(np.argmin(costs(k, floor, *_motion(spec.type, axis, pivot, fine))))])
+            found[k] = (int(h), state)
+            R, t = _motion(spec.type, axis, pivot, np.array([state]))
+            M_R[spec.child] = M_R[spec.parent] @ R[0]
+            M_t[spec.child] = M_R[spec.parent] @ t[0] + M_t[spec.parent]
+            R_inv, t_inv = _inverse(M_R[spec.child][None], M_t[spec.child][None])
+            sqd[spec.child] = grids[spec.child].query(q @ R_inv[0].T + t_inv[0])[1]
+    pivots, directions, states = np.zeros((J, 3)), np.zeros((J, 3)), np.zeros(J)
+    for k, (spec, (h, state)) in enumerate(zip(category.joints, found)):
+        pivots[k] = R_root @ (M_R[spec.parent] @ template.pivots[k][h] + M_t[spec.parent]) + t_root
+        directions[k] = R_root @ (M_R[spec.parent] @ template.axes[k][h])
+        states[k] = state
+    return Articulation(R_root @ M_R, M_t @ R_root.T + t_root, pivots, directions, states,
+                        np.argmin(sqd, axis=0).astype(np.int64))
+
+
+__all__ = ["Articulation", "PartTemplate", "build_template", "fit_articulation"]

@@ -1,0 +1,162 @@
+"""The part template and the articulation search on objects whose states and hinges are known.
+
+Synthetic parts (a washer's body and door hinged on either side, a cabinet and its drawer, a
+basket's body and two handles) are posed by a root pose and joint states; the search, given the
+root pose, must find the states, the hinge and the segmentation back.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from opalign.categories import get_category
+from opalign.errors import BadInputError
+from opalign.train.template import COARSE_STATES, PartTemplate, build_template, fit_articulation
+
+
+def _box_surface(lo, hi, n, rng):
+    """n points on the surface of the box [lo, hi] (3,), spread by face area."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    size = hi - lo
+    areas = np.array([size[1] * size[2], size[0] * size[2], size[0] * size[1]] * 2)
+    face = rng.choice(6, n, p=areas / areas.sum())
+    pts = lo + rng.uniform(size=(n, 3)) * size
+    axis = face % 3
+    pts[np.arange(n), axis] = np.where(face < 3, lo[axis], hi[axis])
+    return pts
+
+
+def _rotate(points, axis, pivot, state):
+    R = Rotation.from_rotvec(np.asarray(axis) * state).as_matrix()
+    return (points - pivot) @ R.T + pivot
+
+
+# A front loader: the door a slab on the front face, hinged on its left or right edge about +y.
+WASHER_BODY = _box_surface([-0.3, -0.4, -0.3], [0.3, 0.4, 0.3], 6000, np.random.default_rng(0))
+WASHER_DOOR = _box_surface([-0.18, -0.18, 0.3], [0.18, 0.18, 0.34], 2000, np.random.default_rng(1))
+HINGES = {"left": np.array([-0.18, 0.0, 0.32]), "right": np.array([0.18, 0.0, 0.32])}
+Y = np.array([0.0, 1.0, 0.0])
+
+
+def _washer_template(sides=("left", "right")):
+    rng = np.random.default_rng(2)
+    side = rng.choice(sides, 40)
+    # A door hinged on the left opens with a negative turn about +y, on the right a positive one.
+    states = np.where(side == "left", -1.0, 1.0) * rng.uniform(0.2, 1.9, 40)
+    pivots = np.stack([HINGES[s] + [0.0, rng.normal(0.0, 0.05), 0.0] for s in side])
+    axes = np.tile(Y, (40, 1))
+    template = build_template(get_category("washer"), [[WASHER_BODY], [WASHER_DOOR]], axes[:, None],
+                              pivots[:, None], states[:, None])
+    return template, states
+
+
+def _observe(parts, R, t, rng, noise=0.002):
+    labels = np.concatenate([np.full(len(p), i) for i, p in enumerate(parts)])
+    x = np.concatenate(parts) @ R.T + t + rng.normal(scale=noise, size=(len(labels), 3))
+    keep = rng.choice(len(labels), 1024, replace=False)
+    return x[keep], labels[keep]
+
+
+def test_template_finds_the_hinges_and_the_state_range():
+    template, states = _washer_template()
+    assert len(template.axes[0]) == 2  # left and right
+    np.testing.assert_allclose(sorted(template.pivots[0][:, 0]), [-0.18, 0.18], atol=0.02)
+    np.testing.assert_allclose(template.axes[0], np.tile(Y, (2, 1)), atol=1e-9)
+    lo, hi = template.states[0]
+    assert lo < states.min() and hi > states.max()
+    assert all(len(p) <= 4096 for p in template.parts)
+    one_side, _ = _washer_template(("left",))
+    assert len(one_side.axes[0]) == 1
+
+
+WASHER, _ = _washer_template()
+
+
+@settings(max_examples=12, deadline=None)
+@given(side=st.sampled_from(["left", "right"]), opening=st.floats(0.3, 1.8),
+       rotvec=st.tuples(*[st.floats(-3, 3)] * 3), seed=st.integers(0, 1000))
+def test_search_finds_the_state_the_hinge_and_the_segmentation(side, opening, rotvec, seed):
+    rng = np.random.default_rng(seed)
+    state = -opening if side == "left" else opening
+    door = _rotate(WASHER_DOOR, Y, HINGES[side], state)
+    R, t = Rotation.from_rotvec(rotvec).as_matrix(), rng.normal(size=3)
+    x, labels = _observe([WASHER_BODY, door], R, t, rng)
+    found = fit_articulation(WASHER, get_category("washer"), R, t, x)
+    step = np.ptp(WASHER.states[0]) / (COARSE_STATES - 1)
+    assert found.states[0] == pytest.approx(state, abs=step)
+    assert np.linalg.norm(found.pivots[0] - (R @ HINGES[side] + t) - found.directions[0] * (
+        found.directions[0] @ (found.pivots[0] - (R @ HINGES[side] + t)))) < 0.03
+    np.testing.assert_allclose(found.directions[0], R @ Y, atol=1e-9)
+    assert np.mean(found.labels == labels) > 0.97
+    np.testing.assert_allclose(found.R[0], R, atol=1e-12)
+    door_R = R @ Rotation.from_rotvec(Y * state).as_matrix()
+    assert np.degrees(Rotation.from_matrix(found.R[1] @ door_R.T).magnitude()) < np.degrees(step)
+    moved = WASHER_DOOR @ found.R[1].T + found.t[1]
+    assert np.abs(moved - (door @ R.T + t)).max() < 0.05
+
+
+def test_search_slides_a_drawer():
+    rng = np.random.default_rng(3)
+    cabinet = _box_surface([-0.25, -0.3, -0.25], [0.25, 0.3, 0.25], 5000, rng)
+    drawer = _box_surface([-0.2, 0.05, -0.22], [0.2, 0.25, 0.26], 3000, rng)
+    z = np.array([0.0, 0.0, 1.0])
+    states = rng.uniform(0.0, 0.35, 30)
+    template = build_template(get_category("drawer"), [[cabinet], [drawer + [0, 0, 0.0]]],
+                              np.tile(z, (30, 1, 1)), np.zeros((30, 1, 3)), states[:, None])
+    R, t = Rotation.random(random_state=4).as_matrix(), np.array([0.1, -0.2, 1.5])
+    x, labels = _observe([cabinet, drawer + 0.2 * z], R, t, rng)
+    found = fit_articulation(template, get_category("drawer"), R, t, x)
+    assert found.states[0] == pytest.approx(0.2, abs=0.01)
+    np.testing.assert_allclose(found.R[1], R, atol=1e-12)
+    np.testing.assert_allclose(found.t[1], t + 0.2 * R @ z, atol=0.01)
+    assert np.mean(found.labels == labels) > 0.95
+
+
+def test_search_settles_two_moving_parts_together():
+    rng = np.random.default_rng(5)
+    body = _box_surface([-0.2, -0.15, -0.15], [0.2, 0.15, 0.15], 5000, rng)
+    x_axis = np.array([1.0, 0.0, 0.0])
+    pivots = [np.array([0.0, 0.15, -0.12]), np.array([0.0, 0.15, 0.12])]
+    handles = [_box_surface([-0.15, 0.15, z - 0.01], [0.15, 0.35, z + 0.01], 1500, rng) for z in (-0.12, 0.12)]
+    S = 30
+    template = build_template(get_category("basket"), [[body], [handles[0]], [handles[1]]],
+                              np.tile(x_axis, (S, 2, 1)), np.tile(np.stack(pivots), (S, 1, 1)),
+                              rng.uniform(-1.4, 1.4, (S, 2)))
+    truth = (-0.9, 0.7)  # each handle leans outwards
+    posed = [body] + [_rotate(h, x_axis, c, s) for h, c, s in zip(handles, pivots, truth)]
+    R, t = Rotation.random(random_state=6).as_matrix(), np.zeros(3)
+    x, labels = _observe(posed, R, t, rng)
+    found = fit_articulation(template, get_category("basket"), R, t, x)
+    step = np.ptp(template.states, axis=1).max() / (COARSE_STATES - 1)
+    np.testing.assert_allclose(found.states, truth, atol=step)
+    assert np.mean(found.labels == labels) > 0.95
+
+
+def test_template_round_trip_and_refusals():
+    cat = get_category("washer")
+    WASHER.use_labels, WASHER.use_poses = True, False
+    WASHER.cross_validated = {"iou": [0.4, 0.7], "rotation_deg": [40.0, 41.0]}
+    back = PartTemplate.from_dict(WASHER.to_dict(), cat)
+    assert (back.use_labels, back.use_poses, back.cross_validated) == (True, False, WASHER.cross_validated)
+    for a, b in zip(back.parts + back.axes + back.pivots, WASHER.parts + WASHER.axes + WASHER.pivots):
+        np.testing.assert_allclose(a, b, atol=1e-5)
+    np.testing.assert_array_equal(back.states, WASHER.states)
+    rng = np.random.default_rng(7)
+    x, _ = _observe([WASHER_BODY, _rotate(WASHER_DOOR, Y, HINGES["left"], -1.0)], np.eye(3), np.zeros(3), rng)
+    assert fit_articulation(back, cat, np.eye(3), np.zeros(3), x).states[0] == pytest.approx(
+        fit_articulation(WASHER, cat, np.eye(3), np.zeros(3), x).states[0], abs=1e-6)
+
+    good = WASHER.to_dict()
+    with pytest.raises(BadInputError, match="does not fit category 'basket'"):
+        PartTemplate.from_dict(good, get_category("basket"))
+    for broken in ({**good, "axes": [[[0.0, 2.0, 0.0], [0.0, 1.0, 0.0]]]},
+                   {**good, "states": [[0.0, float("nan")]]},
+                   {**good, "parts": [good["parts"][0], []]}):
+        with pytest.raises(BadInputError, match="does not fit"):
+            PartTemplate.from_dict(broken, cat)
+    with pytest.raises(BadInputError, match="not a part template"):
+        PartTemplate.from_dict({"parts": []}, cat)
+    with pytest.raises(BadInputError, match="every part"):
+        build_template(cat, [[WASHER_BODY], []], np.tile(Y, (1, 1, 1)), np.zeros((1, 1, 3)), np.zeros((1, 1)))
