@@ -435,8 +435,10 @@ TRAINING = [
     calibrated parent part carrying the category's mean axis: whichever was closer on the
     training scans). Where the network reads many scans the other way round (a laptop turned
     half round, base and lid swapped), it also learns that second frame mode and a classifier
-    that tells it; with a dozen training scans there are too few for one. `predict` applies
-    exactly this.
+    that tells it; with a dozen training scans there are too few for one. Last, it pools the
+    training scans' parts at rest into a part template and tries the articulation search on
+    them, cross-validated by object instance: `predict` takes the search's labels, and its
+    moving-part poses, only where that helped. `predict` applies exactly this.
     """),
     code("""
     from opalign.categories import get_category
@@ -454,6 +456,14 @@ TRAINING = [
     print("second frame mode:", "none" if second is None else
           f"{second.share:.0%} of the scans, rotation error {second.error_first_deg:.0f} -> "
           f"{second.error_chosen_deg:.0f} deg")
+    template = calibration.template
+    if template is None:
+        print("part template: none (too few object instances to cross-validate on)")
+    else:
+        iou, rotation = template.cross_validated["iou"], template.cross_validated["rotation_deg"]
+        print(f"articulation search: IoU {iou[0]:.0%} -> {iou[1]:.0%}, rotation {rotation[0]:.0f} -> "
+              f"{rotation[1]:.0f} deg (cross-validated); predict takes its labels: {template.use_labels}, "
+              f"its poses: {template.use_poses}")
     """),
     md("""
     ## 4. Evaluate on the test split

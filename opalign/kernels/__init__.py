@@ -1,4 +1,5 @@
-"""Compiled geometry kernels: Numba + numpy only (no torch, no open3d: a test pins this).
+"""Compiled geometry kernels: Numba + numpy only (no torch, no open3d: a test pins this; a
+nearest-point grid is built once by scipy's distance transform, imported when one is built).
 
 Point clouds are float32 C-contiguous ``(B, N, 3)`` batches (the wrappers convert and check,
 raising :class:`opalign.errors.ShapeError`); kernels return indices and distances, never
@@ -13,6 +14,7 @@ opalign is imported before torch or numba loads the OpenMP runtime.
 import warnings
 
 from .anchors import select_anchor
+from .grid import NearestGrid
 from .group import anchor_permutation, cayley_table, icosahedral_rotations, inverse_table
 from .joints import (
     chordal_mean,
@@ -33,6 +35,7 @@ from .nn import farthest_point_sample, nearest_neighbour
 warnings.filterwarnings("ignore", message="The TBB threading layer requires TBB version")
 
 __all__ = [
+    "NearestGrid",
     "anchor_permutation",
     "cayley_table",
     "chordal_mean",

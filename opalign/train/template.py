@@ -128,11 +128,13 @@ def _thin(points: np.ndarray, cell: float, n: int, rng: np.random.Generator) -> 
     return kept.astype(np.float32)
 
 
-def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int, one: bool = False
+            ) -> tuple[np.ndarray, np.ndarray]:
     """(axes (H, 3), pivots (H, 3)): one or two hinge hypotheses from the scans' canonical axes
     (S, 3) unit and pivots (S, 3): two where the pivots (across the mean axis) form two clusters
     of at least MIN_HINGE_SHARE each, MIN_HINGE_SEPARATION * extent apart (a door hinged on
-    the left or on the right)."""
+    the left or on the right). ``one``: the mean hinge only (a prismatic joint's pivot means
+    nothing)."""
     from sklearn.cluster import KMeans
 
     mean_axis = axes.mean(axis=0) / np.linalg.norm(axes.mean(axis=0))
@@ -143,7 +145,7 @@ def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int) -> t
         return a / np.linalg.norm(a), pivots[rows].mean(axis=0)
 
     whole = summary(np.arange(len(axes)))
-    if len(axes) >= 2 * max(1, int(np.ceil(MIN_HINGE_SHARE * len(axes)))) and np.ptp(across, axis=0).max() > 0:
+    if not one and len(axes) >= 2 and np.ptp(across, axis=0).max() > 0:
         split = KMeans(2, n_init=5, random_state=seed).fit(across).labels_
         share = min(split.mean(), 1.0 - split.mean())
         a0, c0 = summary(split == 0)
@@ -172,7 +174,7 @@ def build_template(category: Category, part_points: list, axes: np.ndarray, pivo
     hinge_axes, hinge_pivots = [], []
     ranges = np.zeros((category.num_joints, 2))
     for k in range(category.num_joints):
-        a, c = _hinges(axes[:, k], pivots[:, k], extent, seed)
+        a, c = _hinges(axes[:, k], pivots[:, k], extent, seed, one=category.joints[k].type == PRISMATIC)
         hinge_axes.append(a)
         hinge_pivots.append(c)
         lo, hi = float(states[:, k].min()), float(states[:, k].max())
