@@ -85,7 +85,7 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
     import torch
     from scipy.spatial import cKDTree
 
-    from ..kernels import icosahedral_rotations, knn, nearest_neighbour, select_anchor
+    from ..kernels import NearestGrid, icosahedral_rotations, knn, nearest_neighbour, select_anchor
 
     cores = len(os.sched_getaffinity(0))
     numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, cores))
@@ -155,7 +155,36 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
         f"scipy cKDTree build + query(k={_KNN_K + 1})",
         _median_ms(lambda: cKDTree(y).query(y, k=_KNN_K + 1), repeats),
     ))
+
+    # The articulation search: one part's costs under 32 states of a joint (grid and tree prebuilt,
+    # as both are at predict once a model is loaded).
+    part = _drawer_cloud(rng, 4096).astype(np.float32)
+    queries = np.ascontiguousarray(y[::2])
+    angles = np.linspace(-1.5, 1.5, 32)
+    turns = np.stack([_axis_rotation(a) for a in angles]).astype(np.float32)
+    offsets = np.zeros((len(angles), 3), dtype=np.float32)
+    floor = np.full(len(queries), np.inf, dtype=np.float32)
+    extent = float(np.ptp(part, axis=0).max())
+    tau = 0.08 * extent
+    grid = NearestGrid(part, extent / 64, 2 * tau)
+    part_tree = cKDTree(part)
+
+    def tree_costs():
+        return [np.sum(1 - np.exp(-part_tree.query(queries @ r.T)[0] ** 2 / tau ** 2)) for r in turns]
+
+    rows.append(_row(
+        f"articulation costs 32 states x {len(queries)} points, 4096-point part",
+        _median_ms(lambda: grid.motion_costs(queries, floor, turns, offsets, tau), repeats),
+        "scipy cKDTree query (prebuilt), 32 queries",
+        _median_ms(tree_costs, repeats),
+    ))
     return rows
+
+
+def _axis_rotation(angle: float) -> np.ndarray:
+    """(3, 3): rotation by ``angle`` radians about +x."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def format_kernel_table(rows: list[dict]) -> str:
