@@ -1,15 +1,15 @@
 """The calibrated part template, and the articulation search that fits it at predict.
 
-The network's object frame is good on most scans of most categories, its part level much less
-so where the moving part is small (a door holds 13-14 % of a washer's or an oven's points): the
+Where the network's object frame is right its part level may still be wrong, most of all where
+the moving part is small (a door holds 13-14 % of a washer's or an oven's points): the
 segmentation and the joint state go first. With the root part's calibrated pose fixed, each
 joint has one unknown left, its state (and, where a category's instances differ there, which
 of a few hinges it turns about). The search tries them all: each child part of a template,
 pooled from the training scans' GT parts in the canonical frame (the calibration, the only GT
 reader, builds it), is moved through a grid of states about each hinge hypothesis, and the
 state whose moved template explains the observed points best (a truncated chamfer cost,
-:mod:`opalign.kernels.grid`) wins; a finer grid around it follows, and every joint is searched
-twice in turn, so that two moving parts settle together. Each observed point then takes the
+:mod:`opalign.kernels.grid`) wins; a finer grid around it follows, and with several joints each is
+searched twice in turn, so that two moving parts settle together. Each observed point then takes the
 label of the part that explains it best.
 
 Units: metres (scans are metric, SPEC section 1); canonical frame, rest state. Column vectors,
@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from ..categories import PRISMATIC, Category
 from ..errors import BadInputError
 from ..kernels.grid import NearestGrid
