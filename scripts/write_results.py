@@ -164,16 +164,17 @@ def half_turn_table(data: Path, summaries: dict[str, list[dict]]) -> list[str]:
 
 def template_table() -> list[str]:
     """What predict takes of each shipped model's articulation search, from its record."""
-    lines = ["| category | search labels | search poses | IoU %, network -> search | "
-             "rotation deg, network -> search |", "|---|---|---|---|---|"]
+    lines = ["| category | search labels | search poses | root refined | IoU %, network / search / refined root "
+             "| rotation deg, network / search / refined root |", "|---|---|---|---|---|---|"]
     for category in CATEGORIES:
         path = ROOT / "opalign" / "models" / "opalign" / f"{category}.json"
         t = json.loads(path.read_text()).get("calibration_template") if path.exists() else None
         if not t:
             continue
-        iou, rot = t.get("cross_validated_iou"), t.get("cross_validated_rotation_deg")
-        lines.append(f"| {category} | {'yes' if t['use_labels'] else 'no'} | {'yes' if t['use_poses'] else 'no'} "
-                     f"| {100 * iou[0]:.1f} -> {100 * iou[1]:.1f} | {rot[0]:.1f} -> {rot[1]:.1f} |")
+        iou = " / ".join(f"{100 * v:.1f}" for v in t.get("cross_validated_iou", []))
+        rot = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_rotation_deg", []))
+        flags = " | ".join("yes" if t.get(k) else "no" for k in ("use_labels", "use_poses", "use_root"))
+        lines.append(f"| {category} | {flags} | {iou} | {rot} |")
     return lines
 
 
@@ -195,7 +196,8 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "Each opalign model's calibration tries the articulation search on its own training "
                   "scans, five-fold and grouped by object instance (docs/concepts.md), and predict takes "
                   "its labels where the mean part IoU rises by at least 1 point, its moving-part poses "
-                  "and joint states where the mean part rotation error drops by at least 0.5 degrees. "
+                  "and joint states where the mean part rotation error drops by at least 0.5 degrees, and "
+                  "its refinement of the root part's pose where that beats both by 0.5 degrees. "
                   "The figures are those cross-validated means (training scans, not the test split).", "",
                   *template_table(), ""]
     if ablation:

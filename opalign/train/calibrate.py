@@ -19,9 +19,9 @@ from training scans with GT, what the paper's evaluation fixes:
   their mean part rotation error (by :data:`MIN_SECOND_MODE_GAIN_DEG`).
 - the part template of the articulation search (:mod:`opalign.train.template`): the training
   scans' GT parts at rest, and their hinges and state ranges. Predict takes the search's labels,
-  and its child poses and joint states, each only where instance-grouped cross-validation on the
-  training scans says it helps (:data:`MIN_TEMPLATE_IOU_GAIN`,
-  :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`).
+  its child poses and joint states, and its refinement of the root part's pose, each only where
+  instance-grouped cross-validation on the training scans says it helps
+  (:data:`MIN_TEMPLATE_IOU_GAIN`, :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`).
 
 This module (called by the training loop's last step) is the only reader of training GT.
 :func:`observe` and :func:`assemble` are the predict path; calibration runs the same code, so
@@ -306,8 +306,8 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     docstring), its direction signed like the parent's calibrated nominal axis; the state is read
     off the calibrated parts' relative pose (the twist about the axis, or the shift along it,
     metres). A calibration with a part template then runs the articulation search from the
-    root part's calibrated pose and takes its labels, and its child poses and joints, where the
-    calibration kept them. Where the category's states are never negative a negative state
+    root part's calibrated pose (refining that pose where the calibration says so) and takes its
+    labels, and its part poses and joints, where the calibration kept them. Where the category's states are never negative a negative state
     flips the direction with it (SPEC section 1: a positive state opens the part).
     """
     cal = cal.for_observation(obs)
@@ -315,7 +315,7 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     labels = np.argsort(cal.net_labels)[obs.estimate.labels]
     template = cal.template
     used = template is not None and (template.use_labels or template.use_poses)
-    found = fit_articulation(template, category, R[0], t[0], obs.sample) if used else None
+    found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root) if used else None
     searched = found is not None and template.use_poses
     if found is not None and template.use_labels:
         labels = found.labels
@@ -439,7 +439,7 @@ def _fit_template(cal: NetCalibration, cat: Category, scans, observations, label
     gt = _canonical_gt(cat, scans)
     S, P = len(scans), cat.num_parts
     fold = grouped_folds(S, groups, seed=seed)
-    iou, rotation = np.zeros((S, 2)), np.zeros((S, 2))
+    iou, rotation = np.zeros((S, 3)), np.zeros((S, 3))
     for k in np.unique(fold):
         train = np.flatnonzero(fold != k)
         if len(train) == 0:
@@ -449,16 +449,21 @@ def _fit_template(cal: NetCalibration, cat: Category, scans, observations, label
             obs, scan = observations[i], scans[i]
             mode = cal.for_observation(obs)
             R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
-            found = fit_articulation(template, cat, R[0], t[0], obs.sample)
             R_gt = np.asarray(scan.gt.part_rotations, dtype=np.float64)
-            rotation[i] = rotation_error_deg(R, R_gt).mean(), rotation_error_deg(found.R, R_gt).mean()
-            iou[i] = (part_ious(np.argsort(mode.net_labels)[obs.estimate.labels], labels_gt[i], P).mean(),
-                      part_ious(found.labels, labels_gt[i], P).mean())
-    use_labels = bool(iou[:, 1].mean() >= iou[:, 0].mean() + MIN_TEMPLATE_IOU_GAIN)
-    use_poses = bool(rotation[:, 1].mean() <= rotation[:, 0].mean() - MIN_TEMPLATE_ROTATION_GAIN_DEG)
+            tried = [fit_articulation(template, cat, R[0], t[0], obs.sample, refine_root=refine)
+                     for refine in (False, True)]
+            rotation[i] = [rotation_error_deg(R_k, R_gt).mean() for R_k in [R] + [f.R for f in tried]]
+            iou[i] = [part_ious(labels, labels_gt[i], P).mean() for labels in
+                      [np.argsort(mode.net_labels)[obs.estimate.labels]] + [f.labels for f in tried]]
+    iou, rotation = iou.mean(axis=0), rotation.mean(axis=0)
+    # The root refinement is kept where it beats both the network and the search alone; the
+    # labels are then its own.
+    use_root = bool(rotation[2] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
+    use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
+    use_labels = bool(iou[2 if use_root else 1] >= iou[0] + MIN_TEMPLATE_IOU_GAIN)
     template = _template_of(cat, gt, np.arange(S), seed)
-    template.use_labels, template.use_poses = use_labels, use_poses
-    template.cross_validated = {"iou": iou.mean(axis=0).tolist(), "rotation_deg": rotation.mean(axis=0).tolist()}
+    template.use_labels, template.use_poses, template.use_root = use_labels, use_poses, use_root
+    template.cross_validated = {"iou": iou.tolist(), "rotation_deg": rotation.tolist()}
     return template
 
 

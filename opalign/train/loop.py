@@ -379,13 +379,13 @@ def second_mode_record(calibration) -> dict | None:
 
 def template_record(calibration) -> dict | None:
     """The calibration's part template for a model's record: what predict takes of the search
-    and the cross-validated figures behind it ([network, search] mean part IoU and rotation
-    error, degrees); None without one."""
+    and the cross-validated figures behind it ([network, search, search with the root refined]
+    mean part IoU and rotation error, degrees); None without one."""
     template = None if calibration is None else calibration.template
     if template is None:
         return None
     figures = template.cross_validated or {}
-    return {"use_labels": template.use_labels, "use_poses": template.use_poses,
+    return {"use_labels": template.use_labels, "use_poses": template.use_poses, "use_root": template.use_root,
             **{f"cross_validated_{k}": [round(v, 3) for v in figures[k]] for k in ("iou", "rotation_deg")
                if k in figures}}
 

@@ -38,6 +38,10 @@ CELL_FRACTION, TAU_FRACTION = 1.0 / 64.0, 0.08
 COARSE_STATES, FINE_STATES, ROUNDS = 32, 9, 2
 #: Observed points the search's costs run on (an even subset of them; all get labels).
 SEARCH_POINTS = 512
+#: Root refinement (where the calibration keeps it): rounds of ICP then search again, ICP steps
+#: per round, and the width of the ICP's weights as a multiple of tau. A second round changed
+#: the cross-validated rotation errors of the shipped models by 0.5 degrees at most.
+ROOT_ROUNDS, ROOT_STEPS, ROOT_WIDTH = 1, 5, 1.5
 #: Share of the states' range added on each side of the training scans' range.
 STATE_PAD = 0.1
 #: Two hinge clusters are two hypotheses when each holds this share of the training scans and
@@ -53,10 +57,11 @@ class PartTemplate:
     pivots[k] (H_k, 3) float64: joint k's hinge hypotheses in its parent's frame (the axis signed
     like the category's nominal one; a prismatic joint's pivot is unused). states (J, 2)
     float64: the range of states searched (radians or metres, signed like the axes).
-    use_labels, use_poses: whether predict takes the search's labels and its child poses and
-    joint states (the calibration keeps each only where cross-validation says it helps).
-    cross_validated: the calibration's figures behind those choices, {"iou": [network, search],
-    "rotation_deg": [network, search]} (mean part IoU and rotation error), or None.
+    use_labels, use_poses, use_root: whether predict takes the search's labels, its child poses
+    and joint states, and its refined root pose with them (the calibration keeps each only where
+    cross-validation says it helps). cross_validated: the calibration's figures behind those
+    choices, {"iou": [network, search, search with the root refined], "rotation_deg": [...]}
+    (mean part IoU and rotation error), or None.
     """
 
     parts: list
@@ -65,6 +70,7 @@ class PartTemplate:
     states: np.ndarray
     use_labels: bool = True
     use_poses: bool = True
+    use_root: bool = False
     cross_validated: dict | None = None
     _setup: tuple | None = field(default=None, repr=False, compare=False)
 
@@ -93,6 +99,7 @@ class PartTemplate:
                 "pivots": [np.asarray(c).tolist() for c in self.pivots],
                 "states": np.asarray(self.states).tolist(),
                 "use_labels": bool(self.use_labels), "use_poses": bool(self.use_poses),
+                "use_root": bool(self.use_root),
                 "cross_validated": self.cross_validated}
 
     @classmethod
@@ -104,7 +111,7 @@ class PartTemplate:
             axes = [np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in obj["axes"]]
             pivots = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in obj["pivots"]]
             states = np.asarray(obj["states"], dtype=np.float64)
-            flags = bool(obj["use_labels"]), bool(obj["use_poses"])
+            flags = bool(obj["use_labels"]), bool(obj["use_poses"]), bool(obj.get("use_root", False))
             figures = obj.get("cross_validated")
             figures = None if figures is None else {k: [float(v) for v in figures[k]] for k in ("iou", "rotation_deg")}
         except (KeyError, TypeError, ValueError) as err:
@@ -202,7 +209,7 @@ def _inverse(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 @dataclass
 class Articulation:
     """What the search found, scan frame. R (P, 3, 3), t (P, 3): part poses (the root's as
-    given); pivots, directions (J, 3), states (J,): the joints, direction signed like the
+    given, or as refined); pivots, directions (J, 3), states (J,): the joints, direction signed like the
     template's axis; labels (n,) int64: the part explaining each observed point best."""
 
     R: np.ndarray
@@ -213,22 +220,21 @@ class Articulation:
     labels: np.ndarray
 
 
-def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndarray, t_root: np.ndarray,
-                     points: np.ndarray) -> Articulation:
-    """The search of the module docstring: points (n, 3) scan frame, metres; R_root (3, 3),
-    t_root (3,): the root part's pose (canonical -> scan). Every joint's parent must come before
-    its child in the category's joint order, the root being part 0."""
+def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_root: np.ndarray,
+            points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """The joint search from a fixed root pose: (M_R (P, 3, 3), M_t (P, 3): each part's motion
+    into the root's canonical frame, x_root = M_R[p] q_p + M_t[p]; sqd (P, n) float32: each
+    observed point's squared distance to each posed part; found: per joint (axis, pivot, state))."""
     grids, tau, coarse = template.search_setup(category)
     P, J = category.num_parts, category.num_joints
     q = ((np.asarray(points, dtype=np.float64) - t_root) @ R_root).astype(np.float32)
     rows = np.unique(np.linspace(0, len(q) - 1, min(len(q), SEARCH_POINTS)).astype(np.int64))
     q_search = np.ascontiguousarray(q[rows])
-    # Each part's motion into the root's canonical frame: x_root = M_R[p] q_p + M_t[p].
     M_R = np.broadcast_to(np.eye(3), (P, 3, 3)).copy()
     M_t = np.zeros((P, 3))
     sqd = np.full((P, len(q)), np.inf, dtype=np.float32)
     sqd[0] = grids[0].query(q)[1]
-    found = [(0, 0.0)] * J
+    found = [None] * J
 
     def costs(k: int, floor: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
         # Joint k's child moved by the motions (R, t) into its parent's frame, then the root's.
@@ -247,16 +253,66 @@ def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndar
             step = (hi - lo) / (COARSE_STATES - 1)
             fine = lo + i * step + np.linspace(-step, step, FINE_STATES)
             state = float(fine[int(np.argmin(costs(k, floor, *_motion(spec.type, axis, pivot, fine))))])
-            found[k] = (int(h), state)
+            found[k] = (axis, pivot, state)
             R, t = _motion(spec.type, axis, pivot, np.array([state]))
             M_R[spec.child] = M_R[spec.parent] @ R[0]
             M_t[spec.child] = M_R[spec.parent] @ t[0] + M_t[spec.parent]
             R_inv, t_inv = _inverse(M_R[spec.child][None], M_t[spec.child][None])
             sqd[spec.child] = grids[spec.child].query(q @ R_inv[0].T + t_inv[0])[1]
+    return M_R, M_t, sqd, found
+
+
+def _rigid_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R (3, 3), t (3,)) minimising sum_i w_i |R y_i + t - x_i|^2: x, y (n, 3), w (n,) >= 0 with a
+    positive sum (the weighted Kabsch solution, a proper rotation)."""
+    w = w / w.sum()
+    mx, my = w @ x, w @ y
+    u, _, vt = np.linalg.svd(((y - my) * w[:, None]).T @ (x - mx))
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    R = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return R, mx - R @ my
+
+
+def _refine_root(template: PartTemplate, category: Category, R_root: np.ndarray, t_root: np.ndarray,
+                 points: np.ndarray, M_R: np.ndarray, M_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The root pose after ROOT_STEPS weighted ICP steps of the whole template, its parts held
+    at their found motions M_R, M_t: each observed point (of the search's even subset) pairs with
+    the nearest point of the part nearest to it, weighted by exp(-d^2 / (ROOT_WIDTH tau)^2)."""
+    grids, tau, _ = template.search_setup(category)
+    x = np.asarray(points, dtype=np.float64)
+    x = x[np.unique(np.linspace(0, len(x) - 1, min(len(x), SEARCH_POINTS)).astype(np.int64))]
+    for _ in range(ROOT_STEPS):
+        R_parts, t_parts = R_root @ M_R, M_t @ R_root.T + t_root
+        pairs, sqd = [], []
+        for p, grid in enumerate(grids):
+            idx, d2 = grid.query((x - t_parts[p]) @ R_parts[p])
+            pairs.append(grid.points[idx].astype(np.float64) @ M_R[p].T + M_t[p])
+            sqd.append(d2)
+        nearest = np.argmin(sqd, axis=0)
+        y = np.stack(pairs)[nearest, np.arange(len(x))]
+        w = np.exp(-np.min(sqd, axis=0).astype(np.float64) / (ROOT_WIDTH * tau) ** 2)
+        if w.sum() <= 0:
+            break
+        R_root, t_root = _rigid_fit(x, y, w)
+    return R_root, t_root
+
+
+def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndarray, t_root: np.ndarray,
+                     points: np.ndarray, refine_root: bool = False) -> Articulation:
+    """The search of the module docstring: points (n, 3) scan frame, metres; R_root (3, 3),
+    t_root (3,): the root part's pose (canonical -> scan). Every joint's parent must come before
+    its child in the category's joint order, the root being part 0. ``refine_root``: then
+    ROOT_ROUNDS times, move the root by ICP of the posed template (:func:`_refine_root`) and
+    search again from there."""
+    M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)
+    for _ in range(ROOT_ROUNDS if refine_root else 0):
+        R_root, t_root = _refine_root(template, category, R_root, t_root, points, M_R, M_t)
+        M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)
+    J = category.num_joints
     pivots, directions, states = np.zeros((J, 3)), np.zeros((J, 3)), np.zeros(J)
-    for k, (spec, (h, state)) in enumerate(zip(category.joints, found)):
-        pivots[k] = R_root @ (M_R[spec.parent] @ template.pivots[k][h] + M_t[spec.parent]) + t_root
-        directions[k] = R_root @ (M_R[spec.parent] @ template.axes[k][h])
+    for k, (spec, (axis, pivot, state)) in enumerate(zip(category.joints, found)):
+        pivots[k] = R_root @ (M_R[spec.parent] @ pivot + M_t[spec.parent]) + t_root
+        directions[k] = R_root @ (M_R[spec.parent] @ axis)
         states[k] = state
     return Articulation(R_root @ M_R, M_t @ R_root.T + t_root, pivots, directions, states,
                         np.argmin(sqd, axis=0).astype(np.int64))

@@ -136,10 +136,14 @@ def test_search_settles_two_moving_parts_together():
 
 def test_template_round_trip_and_refusals():
     cat = get_category("washer")
-    WASHER.use_labels, WASHER.use_poses = True, False
-    WASHER.cross_validated = {"iou": [0.4, 0.7], "rotation_deg": [40.0, 41.0]}
-    back = PartTemplate.from_dict(WASHER.to_dict(), cat)
-    assert (back.use_labels, back.use_poses, back.cross_validated) == (True, False, WASHER.cross_validated)
+    template = PartTemplate(WASHER.parts, WASHER.axes, WASHER.pivots, WASHER.states, True, False, True,
+                            {"iou": [0.4, 0.7, 0.72], "rotation_deg": [40.0, 41.0, 39.0]})
+    back = PartTemplate.from_dict(template.to_dict(), cat)
+    assert (back.use_labels, back.use_poses, back.use_root, back.cross_validated) == (
+        True, False, True, template.cross_validated)
+    # A template saved before the root refinement existed has no "use_root": it is off.
+    older = {k: v for k, v in template.to_dict().items() if k != "use_root"}
+    assert PartTemplate.from_dict(older, cat).use_root is False
     for a, b in zip(back.parts + back.axes + back.pivots, WASHER.parts + WASHER.axes + WASHER.pivots):
         np.testing.assert_allclose(a, b, atol=1e-5)
     np.testing.assert_array_equal(back.states, WASHER.states)
@@ -160,3 +164,26 @@ def test_template_round_trip_and_refusals():
         PartTemplate.from_dict({"parts": []}, cat)
     with pytest.raises(BadInputError, match="every part"):
         build_template(cat, [[WASHER_BODY], []], np.tile(Y, (1, 1, 1)), np.zeros((1, 1, 3)), np.zeros((1, 1)))
+
+
+@pytest.mark.parametrize("turn_deg", [6.0, 12.0])
+def test_root_refinement_brings_a_turned_root_back(turn_deg):
+    rng = np.random.default_rng(11)
+    cat = get_category("washer")
+    state = 0.9
+    door = _rotate(WASHER_DOOR, Y, HINGES["right"], state)
+    R, t = Rotation.random(random_state=12).as_matrix(), np.array([0.2, 0.1, 2.0])
+    x, labels = _observe([WASHER_BODY, door], R, t, rng)
+    off = Rotation.from_rotvec(np.radians(turn_deg) * np.array([0.6, 0.0, 0.8])).as_matrix()
+    R_off, t_off = R @ off, t + 0.02 * rng.normal(size=3)
+
+    def root_error(found):
+        return np.degrees(Rotation.from_matrix(found.R[0] @ R.T).magnitude())
+
+    plain = fit_articulation(WASHER, cat, R_off, t_off, x)
+    refined = fit_articulation(WASHER, cat, R_off, t_off, x, refine_root=True)
+    assert root_error(plain) == pytest.approx(turn_deg, abs=1e-6)  # the search alone keeps the root
+    assert root_error(refined) < 0.5 * turn_deg  # five ICP steps: most of the way back
+    assert np.linalg.norm(refined.t[0] - t) < np.linalg.norm(t_off - t)
+    assert refined.states[0] == pytest.approx(state, abs=np.radians(3.0))
+    assert np.mean(refined.labels == labels) > np.mean(plain.labels == labels) - 1e-9
