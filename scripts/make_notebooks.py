@@ -437,8 +437,8 @@ TRAINING = [
     half round, base and lid swapped), it also learns that second frame mode and a classifier
     that tells it; with a dozen training scans there are too few for one. Last, it pools the
     training scans' parts at rest into a part template and tries the articulation search on
-    them, cross-validated by object instance: `predict` takes the search's labels, and its
-    moving-part poses, only where that helped. `predict` applies exactly this.
+    them, cross-validated by object instance: `predict` takes the search's labels, its
+    moving-part poses and its refinement of the root pose only where each helped. `predict` applies exactly this.
     """),
     code("""
     from opalign.categories import get_category
@@ -462,8 +462,9 @@ TRAINING = [
     else:
         iou, rotation = template.cross_validated["iou"], template.cross_validated["rotation_deg"]
         print(f"articulation search: IoU {iou[0]:.0%} -> {iou[1]:.0%}, rotation {rotation[0]:.0f} -> "
-              f"{rotation[1]:.0f} deg (cross-validated); predict takes its labels: {template.use_labels}, "
-              f"its poses: {template.use_poses}")
+              f"{rotation[1]:.0f} deg ({rotation[2]:.0f} with the root refined; cross-validated)")
+        print(f"predict takes its labels: {template.use_labels}, its poses: {template.use_poses}, "
+              f"its root refinement: {template.use_root}")
     """),
     md("""
     ## 4. Evaluate on the test split

@@ -107,13 +107,13 @@ class OPAlignMethod(Method):
         validate_points(points, self.min_points)
         start = time.perf_counter()
         points = np.asarray(points, dtype=np.float64)
-        # One cloud is too small work for two threads (opalign.runtime); a CUDA network is
-        # unaffected.
+        # One cloud is too small work for two threads (opalign.runtime), for the network and for
+        # the articulation search's kernels alike; a CUDA network is unaffected.
         with single_threaded():
             obs = observe(self.net_, points, self.num_points_, self.seed_)
-        t0 = time.perf_counter()
-        parts, joints, labels_sample = assemble(self.calibration_, self.category_spec, obs)
-        t1 = time.perf_counter()
+            t0 = time.perf_counter()
+            parts, joints, labels_sample = assemble(self.calibration_, self.category_spec, obs)
+            t1 = time.perf_counter()
         labels = propagate_labels(obs.sample, labels_sample, points)
         t2 = time.perf_counter()
         timing = dict(obs.timing_ms)
