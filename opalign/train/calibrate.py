@@ -426,6 +426,7 @@ def _canonical_gt(cat: Category, scans) -> tuple[list, np.ndarray, np.ndarray, n
 
 
 def _template_of(cat: Category, gt: tuple, rows: np.ndarray, seed: int) -> PartTemplate:
+    """The part template of the scans ``rows`` from :func:`_canonical_gt`'s ``gt``."""
     points, axes, pivots, states = gt
     per_part = [[points[i][p] for i in rows] for p in range(cat.num_parts)]
     return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed)
