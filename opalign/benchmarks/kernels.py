@@ -85,7 +85,8 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
     import torch
     from scipy.spatial import cKDTree
 
-    from ..kernels import NearestGrid, icosahedral_rotations, knn, nearest_neighbour, select_anchor
+    from ..kernels import icosahedral_rotations, knn, nearest_neighbour, rodrigues, select_anchor
+    from ..train.template import TAU_FRACTION, TEMPLATE_POINTS, part_grid
 
     cores = len(os.sched_getaffinity(0))
     numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, cores))
@@ -158,33 +159,27 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
 
     # The articulation search: one part's costs under 32 states of a joint (grid and tree prebuilt,
     # as both are at predict once a model is loaded).
-    part = _drawer_cloud(rng, 4096).astype(np.float32)
+    part = _drawer_cloud(rng, TEMPLATE_POINTS).astype(np.float32)
     queries = np.ascontiguousarray(y[::2])
     angles = np.linspace(-1.5, 1.5, 32)
-    turns = np.stack([_axis_rotation(a) for a in angles]).astype(np.float32)
+    turns = rodrigues(np.tile([1.0, 0.0, 0.0], (len(angles), 1)), angles).astype(np.float32)
     offsets = np.zeros((len(angles), 3), dtype=np.float32)
     floor = np.full(len(queries), np.inf, dtype=np.float32)
     extent = float(np.ptp(part, axis=0).max())
-    tau = 0.08 * extent
-    grid = NearestGrid(part, extent / 64, 2 * tau)
+    tau = TAU_FRACTION * extent
+    grid = part_grid(part, extent)
     part_tree = cKDTree(part)
 
     def tree_costs():
         return [np.sum(1 - np.exp(-part_tree.query(queries @ r.T)[0] ** 2 / tau ** 2)) for r in turns]
 
     rows.append(_row(
-        f"articulation costs 32 states x {len(queries)} points, 4096-point part",
+        f"articulation costs 32 states x {len(queries)} points, {TEMPLATE_POINTS}-point part",
         _median_ms(lambda: grid.motion_costs(queries, floor, turns, offsets, tau), repeats),
         "scipy cKDTree query (prebuilt), 32 queries",
         _median_ms(tree_costs, repeats),
     ))
     return rows
-
-
-def _axis_rotation(angle: float) -> np.ndarray:
-    """(3, 3): rotation by ``angle`` radians about +x."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def format_kernel_table(rows: list[dict]) -> str:

@@ -340,19 +340,32 @@ def _nominal_sign(directions: np.ndarray, nominal: Sequence[float]) -> np.ndarra
     return directions * signs[:, None]
 
 
-def _canonical_axes(cat: Category, scans, observations, R_gt: np.ndarray, t_gt: np.ndarray, rows: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """(axes (J, 3), pivots (J, 3)) float64: the mean GT joint axis (unit, signed like the nominal
-    axis) and pivot (network units) in the parent's canonical frame over the scans ``rows``."""
-    J = cat.num_joints
-    axes, pivots = np.zeros((J, 3)), np.zeros((J, 3))
-    for k, spec in enumerate(cat.joints):
-        R_parent = R_gt[rows, spec.parent]
-        d_gt = _unit(np.stack([np.asarray(scans[i].gt.joint_directions[k], dtype=np.float64) for i in rows]))
-        axes[k] = _unit(_nominal_sign(np.einsum("sji,sj->si", R_parent, d_gt), spec.axis).mean(axis=0))
-        pivot_n = np.stack([observations[i].norm.to_norm(scans[i].gt.joint_pivots[k]) for i in rows])
-        pivots[k] = np.einsum("sji,sj->si", R_parent, pivot_n - t_gt[rows, spec.parent]).mean(axis=0)
-    return axes, pivots
+def _canonical_joints(cat: Category, scans) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each scan's GT joints in the parent's canonical frame: (axes (S, J, 3) unit, signed like the
+    nominal axis; pivots (S, J, 3) metres; states (S, J) signed like the axes, read off the GT
+    part poses)."""
+    S, J = len(scans), cat.num_joints
+    axes, pivots, states = np.zeros((S, J, 3)), np.zeros((S, J, 3)), np.zeros((S, J))
+    for i, scan in enumerate(scans):
+        R = np.asarray(scan.gt.part_rotations, dtype=np.float64)
+        t = np.asarray(scan.gt.part_translations, dtype=np.float64)
+        for k, spec in enumerate(cat.joints):
+            R_p, t_p = R[spec.parent], t[spec.parent]
+            axis = _nominal_sign(_unit(R_p.T @ np.asarray(scan.gt.joint_directions[k], dtype=np.float64))[None],
+                                 spec.axis)[0]
+            axes[i, k] = axis
+            pivots[i, k] = R_p.T @ (np.asarray(scan.gt.joint_pivots[k], dtype=np.float64) - t_p)
+            if spec.type == PRISMATIC:
+                states[i, k] = axis @ (R_p.T @ (t[spec.child] - t_p))
+            else:
+                states[i, k] = _twist(R_p.T @ R[spec.child], axis)
+    return axes, pivots, states
+
+
+def _mean_joints(axes: np.ndarray, pivots: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(axes (J, 3) unit, pivots (J, 3)): the mean over the scans ``rows`` of per-scan axes and
+    pivots (S, J, 3) (:func:`_canonical_joints`)."""
+    return _unit(axes[rows].mean(axis=0)), pivots[rows].mean(axis=0)
 
 
 def _part_errors(cal_parts: Calibration, net_labels: np.ndarray, observations, R_gt: np.ndarray
@@ -374,12 +387,12 @@ def _fit_mode(observations, labels_gt, R_gt: np.ndarray, t_gt: np.ndarray, rows:
     return labels, calibrate_parts(R_pred, t_pred, R_gt[rows], t_gt[rows], seed=seed)
 
 
-def _fit_second_mode(first: NetCalibration, cat: Category, scans, observations, labels_gt, R_gt, t_gt, groups,
+def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, axes, pivots, groups,
                      seed: int) -> tuple[SecondMode, np.ndarray] | None:
     """(the second frame mode, in_second (S,) bool: the training scans in it), or None where
     there is none worth keeping (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
-    units: the scans' GT poses; groups (S,) int or None: each scan's object instance, for the
-    cross-validation's folds."""
+    units: the scans' GT poses; axes, pivots (S, J, 3): their canonical joints, network units;
+    groups (S,) int or None: each scan's object instance, for the cross-validation's folds."""
     S = R_gt.shape[0]
     part_errors = _part_errors(first.parts, first.net_labels, observations, R_gt)
     error_first = part_errors.mean(axis=1)
@@ -395,65 +408,45 @@ def _fit_second_mode(first: NetCalibration, cat: Category, scans, observations, 
     chosen = cross_validated_errors(features, errors, groups, seed=seed)
     if chosen.mean() > error_first.mean() - MIN_SECOND_MODE_GAIN_DEG:
         return None
-    axes, pivots = _canonical_axes(cat, scans, observations, R_gt, t_gt, np.flatnonzero(in_second))
-    second = SecondMode(parts, labels, axes, pivots, fit_classifier(features, in_second), float(in_second.mean()),
+    second = SecondMode(parts, labels, *_mean_joints(axes, pivots, np.flatnonzero(in_second)), fit_classifier(features, in_second), float(in_second.mean()),
                         float(error_first.mean()), float(chosen.mean()))
     return second, in_second
 
 
-def _canonical_gt(cat: Category, scans) -> tuple[list, np.ndarray, np.ndarray, np.ndarray]:
-    """The scans' GT at rest, canonical frame, metres, as :func:`opalign.train.template.build_template`
-    takes it: (part points: S lists of P arrays (m, 3), axes (S, J, 3) unit signed like the nominal
-    axes, pivots (S, J, 3) in the parent's frame, states (S, J) signed like the axes)."""
-    S, J = len(scans), cat.num_joints
-    points, axes, pivots, states = [], np.zeros((S, J, 3)), np.zeros((S, J, 3)), np.zeros((S, J))
-    for i, scan in enumerate(scans):
-        labels = np.asarray(scan.gt.labels)[scan.rows]
-        R = np.asarray(scan.gt.part_rotations, dtype=np.float64)
-        t = np.asarray(scan.gt.part_translations, dtype=np.float64)
-        points.append([(scan.points[labels == p] - t[p]) @ R[p] for p in range(cat.num_parts)])
-        for k, spec in enumerate(cat.joints):
-            R_p, t_p = R[spec.parent], t[spec.parent]
-            axis = _nominal_sign(_unit(R_p.T @ np.asarray(scan.gt.joint_directions[k], dtype=np.float64))[None],
-                                 spec.axis)[0]
-            axes[i, k] = axis
-            pivots[i, k] = R_p.T @ (np.asarray(scan.gt.joint_pivots[k], dtype=np.float64) - t_p)
-            if spec.type == PRISMATIC:
-                states[i, k] = axis @ (R_p.T @ (t[spec.child] - t_p))
-            else:
-                states[i, k] = _twist(R_p.T @ R[spec.child], axis)
-    return points, axes, pivots, states
-
-
-def _template_of(cat: Category, gt: tuple, rows: np.ndarray, seed: int) -> PartTemplate:
-    """The part template of the scans ``rows`` from :func:`_canonical_gt`'s ``gt``."""
-    points, axes, pivots, states = gt
+def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, seed: int) -> PartTemplate:
+    """The part template of the scans ``rows``: points, each scan's P arrays of its parts at rest;
+    joints, :func:`_canonical_joints` of all the scans."""
+    axes, pivots, states = joints
     per_part = [[points[i][p] for i in rows] for p in range(cat.num_parts)]
     return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed)
 
 
-def _fit_template(cal: NetCalibration, cat: Category, scans, observations, labels_gt, groups, seed: int
-                  ) -> PartTemplate | None:
+def _fit_template(cal: NetCalibration, cat: Category, scans, observations, labels_gt, R_gt: np.ndarray,
+                  joints: tuple, groups, seed: int) -> PartTemplate | None:
     """The part template of all the scans, with the uses that instance-grouped cross-validation
     on them supports (module docstring; possibly neither, which the record then shows), or None
-    with fewer than two instances to cross-validate on."""
-    gt = _canonical_gt(cat, scans)
+    with fewer than two instances to cross-validate on. R_gt (S, P, 3, 3): the scans' GT part
+    rotations; joints: their :func:`_canonical_joints`."""
     S, P = len(scans), cat.num_parts
+    points = []
+    for scan, R in zip(scans, R_gt):
+        labels = np.asarray(scan.gt.labels)[scan.rows]
+        t = np.asarray(scan.gt.part_translations, dtype=np.float64)
+        points.append([(scan.points[labels == p] - t[p]) @ R[p] for p in range(P)])
     fold = grouped_folds(S, groups, seed=seed)
     iou, rotation = np.zeros((S, 3)), np.zeros((S, 3))
     for k in np.unique(fold):
         train = np.flatnonzero(fold != k)
         if len(train) == 0:
             return None
-        template = _template_of(cat, gt, train, seed)
+        template = _template_of(cat, points, joints, train, seed)
         for i in np.flatnonzero(fold == k):
-            obs, scan = observations[i], scans[i]
+            obs = observations[i]
             mode = cal.for_observation(obs)
             R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
-            R_gt = np.asarray(scan.gt.part_rotations, dtype=np.float64)
             tried = [fit_articulation(template, cat, R[0], t[0], obs.sample, refine_root=refine)
                      for refine in (False, True)]
-            rotation[i] = [rotation_error_deg(R_k, R_gt).mean() for R_k in [R] + [f.R for f in tried]]
+            rotation[i] = [rotation_error_deg(R_k, R_gt[i]).mean() for R_k in [R] + [f.R for f in tried]]
             iou[i] = [part_ious(labels, labels_gt[i], P).mean() for labels in
                       [np.argsort(mode.net_labels)[obs.estimate.labels]] + [f.labels for f in tried]]
     iou, rotation = iou.mean(axis=0), rotation.mean(axis=0)
@@ -462,7 +455,7 @@ def _fit_template(cal: NetCalibration, cat: Category, scans, observations, label
     use_root = bool(rotation[2] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
     use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
     use_labels = bool(iou[2 if use_root else 1] >= iou[0] + MIN_TEMPLATE_IOU_GAIN)
-    template = _template_of(cat, gt, np.arange(S), seed)
+    template = _template_of(cat, points, joints, np.arange(S), seed)
     template.use_labels, template.use_poses, template.use_root = use_labels, use_poses, use_root
     template.cross_validated = {"iou": iou.tolist(), "rotation_deg": rotation.tolist()}
     return template
@@ -494,7 +487,11 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     net_labels, parts = _fit_mode(observations, labels_gt, R_gt, t_gt, np.arange(len(scans)), seed)
 
     J = cat.num_joints
-    axes, pivots = _canonical_axes(cat, scans, observations, R_gt, t_gt, np.arange(len(scans)))
+    joints = _canonical_joints(cat, scans)
+    # Pivots in each scan's network units (t_gt's), as predict scales them back.
+    scan_axes = joints[0]
+    scan_pivots = joints[1] / np.array([o.norm.scale for o in observations])[:, None, None]
+    axes, pivots = _mean_joints(scan_axes, scan_pivots, np.arange(len(scans)))
 
     # Score both axis sources on the training scans with the calibration just fitted.
     source = np.full(J, FROM_PARTS, dtype=np.int64)
@@ -522,14 +519,16 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     instances = [scan.instance for scan in scans]
     groups = None if None in instances else np.array(instances)
     if second_mode:
-        found = _fit_second_mode(calibration, cat, scans, observations, labels_gt, R_gt, t_gt, groups, seed)
+        found = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, scan_axes, scan_pivots,
+                                 groups, seed)
         if found is not None:
             # Each mode keeps the joint axes and pivots of its own scans (a door hinged on the other side).
             calibration.second, in_second = found
-            calibration.axes_canon, calibration.pivots_canon = _canonical_axes(
-                cat, scans, observations, R_gt, t_gt, np.flatnonzero(~in_second))
+            calibration.axes_canon, calibration.pivots_canon = _mean_joints(
+                scan_axes, scan_pivots, np.flatnonzero(~in_second))
     if template:
-        calibration.template = _fit_template(calibration, cat, scans, observations, labels_gt, groups, seed)
+        calibration.template = _fit_template(calibration, cat, scans, observations, labels_gt, R_gt, joints,
+                                             groups, seed)
     return calibration
 
 

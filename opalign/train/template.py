@@ -49,6 +49,13 @@ STATE_PAD = 0.1
 MIN_HINGE_SHARE, MIN_HINGE_SEPARATION = 0.1, 0.05
 
 
+def part_grid(points: np.ndarray, extent: float) -> NearestGrid:
+    """The search's :class:`NearestGrid` of one part's points (M, 3), for a template whose
+    largest extent is ``extent`` (metres): cells of CELL_FRACTION of it, reaching 2 tau past the
+    part (beyond that the cost is within 2 % of its cap)."""
+    return NearestGrid(points, CELL_FRACTION * extent, 2.0 * TAU_FRACTION * extent)
+
+
 @dataclass
 class PartTemplate:
     """What the articulation search needs of a category, in its canonical frame, metres.
@@ -86,8 +93,7 @@ class PartTemplate:
         if self._setup is None:
             extent = self.extent
             tau = TAU_FRACTION * extent
-            # Beyond 2 tau from a part the cost is within 2 % of its cap: no need to reach further.
-            grids = [NearestGrid(p, CELL_FRACTION * extent, 2.0 * tau) for p in self.parts]
+            grids = [part_grid(p, extent) for p in self.parts]
             coarse = [[_motion(spec.type, a, c, np.linspace(*self.states[k], COARSE_STATES))
                        for a, c in zip(self.axes[k], self.pivots[k])] for k, spec in enumerate(category.joints)]
             self._setup = grids, tau, coarse
@@ -209,8 +215,8 @@ def _inverse(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 @dataclass
 class Articulation:
     """What the search found, scan frame. R (P, 3, 3), t (P, 3): part poses (the root's as
-    given, or as refined); pivots, directions (J, 3), states (J,): the joints, direction signed like the
-    template's axis; labels (n,) int64: the part explaining each observed point best."""
+    given, or as refined); pivots, directions (J, 3), states (J,): the joints, direction signed
+    like the template's axis; labels (n,) int64: the part explaining each observed point best."""
 
     R: np.ndarray
     t: np.ndarray
@@ -218,6 +224,11 @@ class Articulation:
     directions: np.ndarray
     states: np.ndarray
     labels: np.ndarray
+
+
+def _search_rows(n: int) -> np.ndarray:
+    """(<= SEARCH_POINTS,) int64: the even subset of n observed points the costs run on."""
+    return np.unique(np.linspace(0, n - 1, min(n, SEARCH_POINTS)).astype(np.int64))
 
 
 def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_root: np.ndarray,
@@ -228,7 +239,7 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
     grids, tau, coarse = template.search_setup(category)
     P, J = category.num_parts, category.num_joints
     q = ((np.asarray(points, dtype=np.float64) - t_root) @ R_root).astype(np.float32)
-    rows = np.unique(np.linspace(0, len(q) - 1, min(len(q), SEARCH_POINTS)).astype(np.int64))
+    rows = _search_rows(len(q))
     q_search = np.ascontiguousarray(q[rows])
     M_R = np.broadcast_to(np.eye(3), (P, 3, 3)).copy()
     M_t = np.zeros((P, 3))
@@ -281,7 +292,7 @@ def _refine_root(template: PartTemplate, category: Category, R_root: np.ndarray,
     exp(-d^2 / (ROOT_WIDTH tau)^2)."""
     grids, tau, _ = template.search_setup(category)
     x = np.asarray(points, dtype=np.float64)
-    x = x[np.unique(np.linspace(0, len(x) - 1, min(len(x), SEARCH_POINTS)).astype(np.int64))]
+    x = x[_search_rows(len(x))]
     for _ in range(ROOT_STEPS):
         R_parts, t_parts = R_root @ M_R, M_t @ R_root.T + t_root
         pairs, sqd = [], []
@@ -321,4 +332,4 @@ def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndar
                         np.argmin(sqd, axis=0).astype(np.int64))
 
 
-__all__ = ["Articulation", "PartTemplate", "build_template", "fit_articulation"]
+__all__ = ["Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid"]
