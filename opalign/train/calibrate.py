@@ -17,6 +17,12 @@ from training scans with GT, what the paper's evaluation fixes:
   part offsets and joint axes, and a classifier that tells a scan's mode from its parts' geometry.
   It is kept only where five-fold cross-validation on the training scans says that it lowers
   their mean part rotation error (by :data:`MIN_SECOND_MODE_GAIN_DEG`).
+- the object frame's corrections: the box frame (:mod:`opalign.train.boxframe`), which snaps
+  the frame onto the visible faces of a box-shaped object, and the view prior
+  (:mod:`opalign.train.views`), the training scans' object rotations, which pick among the 24
+  turns of a box the frame a camera could have seen (by the part template's fit too, where that
+  helps). Each is kept only where instance-grouped cross-validation says it lowers the mean part
+  rotation error (by :data:`MIN_VIEW_PRIOR_GAIN_DEG`);
 - the part template of the articulation search (:mod:`opalign.train.template`): the training
   scans' GT parts at rest, and their hinges and state ranges. Predict takes the search's labels,
   its child poses and joint states, and its refinement of the root part's pose, each only where
@@ -52,6 +58,8 @@ from ..eval.metrics import best_permutation, direction_error_deg, part_ious, rot
 from ..methods.base import JointEstimate, PartPose
 from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, grouped_folds, part_geometry
 from .template import PartTemplate, build_template, fit_articulation
+from .boxframe import align_to_faces, surface_normals
+from .views import TEMPLATE_WEIGHTS, ViewPrior
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
 FROM_PARTS = -1
@@ -68,6 +76,8 @@ MIN_SECOND_MODE_GAIN_DEG = 2.0
 #: Cross-validated gains that make predict take the articulation search's labels (mean part
 #: IoU), and its child poses and joint states (mean part rotation error, degrees).
 MIN_TEMPLATE_IOU_GAIN, MIN_TEMPLATE_ROTATION_GAIN_DEG = 0.01, 0.5
+#: Cross-validated drop of the mean part rotation error (degrees) that keeps the view prior.
+MIN_VIEW_PRIOR_GAIN_DEG = 1.0
 
 
 @dataclass
@@ -168,6 +178,11 @@ class NetCalibration:
     second: the second frame mode, or None (one mode, or a model calibrated before modes).
     template: the articulation search's part template (its flags say what predict takes of
         it), or None (a model calibrated before it, or too few instances).
+    view_prior: the turn of the object frame chosen by the training views, or None (not kept,
+        or a model calibrated before it).
+    box_frame: whether the object frame is snapped onto the visible faces first.
+    frames_cross_validated: the cross-validated mean part rotation error (degrees) of each way
+        of correcting the object frame the calibration tried, by name, or None (not tried).
     """
 
     parts: Calibration
@@ -178,6 +193,9 @@ class NetCalibration:
     direction_error_deg: np.ndarray
     second: SecondMode | None = None
     template: PartTemplate | None = None
+    view_prior: ViewPrior | None = None
+    box_frame: bool = False
+    frames_cross_validated: dict | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -189,6 +207,9 @@ class NetCalibration:
             "direction_error_deg": np.asarray(self.direction_error_deg, dtype=np.float64).tolist(),
             "second_mode": None if self.second is None else self.second.to_dict(),
             "template": None if self.template is None else self.template.to_dict(),
+            "view_prior": None if self.view_prior is None else self.view_prior.to_dict(),
+            "box_frame": bool(self.box_frame),
+            "frames_cross_validated": self.frames_cross_validated,
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
@@ -223,7 +244,15 @@ class NetCalibration:
         second = None if second is None else SecondMode.from_dict(second, P, J)
         template = obj.get("template")
         template = None if template is None else PartTemplate.from_dict(template, category)
-        return cls(parts, labels, source, axes, pivots, errors, second, template)
+        views = obj.get("view_prior")
+        views = None if views is None else ViewPrior.from_dict(views)
+        figures = obj.get("frames_cross_validated")
+        try:
+            figures = None if figures is None else {str(k): float(v) for k, v in figures.items()}
+        except (AttributeError, TypeError, ValueError) as err:
+            raise BadInputError(f"not a calibration of the opalign method ({err})") from None
+        return cls(parts, labels, source, axes, pivots, errors, second, template, views,
+                   bool(obj.get("box_frame", False)), figures)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -257,6 +286,26 @@ def calibrated_parts(cal_parts: Calibration, net_labels: np.ndarray, obs: Observ
                      ) -> tuple[np.ndarray, np.ndarray]:
     """(R (P, 3, 3), t (P, 3)) float64: canonical -> scan frame poses, category order."""
     return obs.norm.pose_from_norm(*_network_frame_parts(cal_parts, net_labels, obs))
+
+
+def posed_parts(cal: NetCalibration, category: Category, obs: Observation
+                ) -> tuple[NetCalibration, np.ndarray, np.ndarray]:
+    """(the observation's one-mode calibration (:meth:`NetCalibration.for_observation`), R (P, 3, 3),
+    t (P, 3)): canonical -> scan frame part poses, category order, the object frame snapped onto
+    the visible faces and turned where the calibration says so. The face snap moves every part
+    with the root (their relative poses kept); a turn of the canonical frame turns each part's."""
+    mode = cal.for_observation(obs)
+    R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
+    if mode.box_frame:
+        snapped = align_to_faces(R[0], *surface_normals(obs.sample))
+        R = (snapped @ R[0].T) @ R
+    prior = mode.view_prior
+    if prior is not None:
+        def costs(turns):
+            return [fit_articulation(mode.template, category, R[0] @ G, t[0], obs.sample).cost for G in turns]
+
+        R = R @ prior.turn(R[0], costs if mode.template is not None else None)
+    return mode, R, t
 
 
 def _mode_features(first_parts: Calibration, first_labels: np.ndarray, second_parts: Calibration,
@@ -302,7 +351,8 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     """Parts, joints and the sample's labels (n,) int64, category order, scan frame.
 
     A calibration with a second mode first picks the observation's
-    (:meth:`NetCalibration.for_observation`). Joints: the axis from the calibrated source (module
+    (:meth:`NetCalibration.for_observation`), and one with a view prior turns its frame
+    (:func:`posed_parts`). Joints: the axis from the calibrated source (module
     docstring), its direction signed like the parent's calibrated nominal axis; the state is read
     off the calibrated parts' relative pose (the twist about the axis, or the shift along it,
     metres). A calibration with a part template then runs the articulation search from the
@@ -310,8 +360,7 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     labels, and its part poses and joints, where the calibration kept them. Where the category's states are never negative a negative state
     flips the direction with it (SPEC section 1: a positive state opens the part).
     """
-    cal = cal.for_observation(obs)
-    R, t = calibrated_parts(cal.parts, cal.net_labels, obs)
+    cal, R, t = posed_parts(cal, category, obs)
     labels = np.argsort(cal.net_labels)[obs.estimate.labels]
     template = cal.template
     used = template is not None and (template.use_labels or template.use_poses)
@@ -413,64 +462,105 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
     return second, in_second
 
 
+def _held_out(cal: NetCalibration, R_gt: np.ndarray, train: np.ndarray, template: PartTemplate | None,
+              box_frame: bool, weight: float | None) -> NetCalibration:
+    """The calibration as fold ``train`` (scan indices) would have it: ``template`` built from
+    those scans, the box frame on or off, and a view prior of their views (R_gt (S, P, 3, 3))
+    with this template weight, or none (None)."""
+    prior = None if weight is None else ViewPrior(R_gt[train, 0], weight)
+    return dataclasses.replace(cal, view_prior=prior, template=template, box_frame=box_frame)
+
+
+def _way_name(box: bool, weight: float | None) -> str:
+    """A way of correcting the object frame, for the record: "network", "faces", "views",
+    "faces, views", "views, template 200"..."""
+    words = (["faces"] if box else []) + ([] if weight is None else ["views"])
+    words += [f"template {weight:g}"] if weight else []
+    return ", ".join(words) or "network"
+
+
+def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt: np.ndarray, fold: np.ndarray,
+                templates: dict | None, frames: bool) -> None:
+    """Fit ``cal``'s object frame corrections (the box frame, the view prior) and its template's
+    uses (module docstring) by instance-grouped cross-validation, each fold turned by the other
+    folds' views and searched with their template. R_gt (S, P, 3, 3): the scans' GT part
+    rotations; fold (S,): each scan's fold; templates: each fold's template, built without it, or
+    None (no template: the frame corrections alone); frames: whether to try the corrections.
+
+    The choices are made together, since the search moves the parts that a frame correction
+    leaves wrong: each way of correcting the frame (none; the box frame or not, times no view
+    prior, the nearest view, or the views and the template's fit at each of
+    :data:`TEMPLATE_WEIGHTS`) is scored with its best use of the search, and a correction is
+    kept where it beats none by :data:`MIN_VIEW_PRIOR_GAIN_DEG`. Under the chosen way, the
+    search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
+    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement where it beats both the
+    network and the search alone, the labels then its own."""
+    S, P = len(observations), cat.num_parts
+    weights = [None] + ([0.0, *TEMPLATE_WEIGHTS] if templates is not None else [0.0])
+    ways = [(False, None)] + ([(box, w) for box in (False, True) for w in weights][1:] if frames else [])
+    uses = 1 if templates is None else 3  # the network; the search; the search with the root refined
+    iou, rotation = np.zeros((S, len(ways), uses)), np.zeros((S, len(ways), uses))
+    for k in np.unique(fold):
+        template = None if templates is None else templates[k]
+        train = np.flatnonzero(fold != k)
+        for w, (box, weight) in enumerate(ways):
+            held = _held_out(cal, R_gt, train, template, box, weight)
+            for i in np.flatnonzero(fold == k):
+                obs = observations[i]
+                mode, R, t = posed_parts(held, cat, obs)
+                tried = [] if template is None else [
+                    fit_articulation(template, cat, R[0], t[0], obs.sample, refine_root=refine) for refine in (False, True)]
+                rotation[i, w] = [rotation_error_deg(R_k, R_gt[i]).mean() for R_k in [R] + [f.R for f in tried]]
+                iou[i, w] = [part_ious(labels, labels_gt[i], P).mean() for labels in
+                             [np.argsort(mode.net_labels)[obs.estimate.labels]] + [f.labels for f in tried]]
+    iou, rotation = iou.mean(axis=0), rotation.mean(axis=0)
+    best = rotation.min(axis=1)
+    w = int(np.argmin(best))
+    if best[w] > best[0] - MIN_VIEW_PRIOR_GAIN_DEG:
+        w = 0
+    box, weight = ways[w]
+    cal.box_frame = box
+    cal.frames_cross_validated = {_way_name(*way): float(v) for way, v in zip(ways, best)}
+    if weight is not None:
+        cal.view_prior = ViewPrior(R_gt[:, 0].copy(), weight)
+    if templates is None:
+        return
+    iou, rotation = iou[w], rotation[w]
+    use_root = bool(rotation[2] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
+    use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
+    use_labels = bool(iou[2 if use_root else 1] >= iou[0] + MIN_TEMPLATE_IOU_GAIN)
+    cal.template = dataclasses.replace(cal.template, use_labels=use_labels, use_poses=use_poses, use_root=use_root,
+                                       cross_validated={"iou": iou.tolist(), "rotation_deg": rotation.tolist()})
+
+
+def _template_points(cat: Category, scans, R_gt: np.ndarray) -> list:
+    """Each scan's P arrays (m_p, 3) of its GT parts' points at rest, canonical frame, metres."""
+    points = []
+    for scan, R in zip(scans, R_gt):
+        labels = np.asarray(scan.gt.labels)[scan.rows]
+        t = np.asarray(scan.gt.part_translations, dtype=np.float64)
+        points.append([(scan.points[labels == p] - t[p]) @ R[p] for p in range(cat.num_parts)])
+    return points
+
+
 def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, seed: int) -> PartTemplate:
-    """The part template of the scans ``rows``: points, each scan's P arrays of its parts at rest;
-    joints, :func:`_canonical_joints` of all the scans."""
+    """The part template of the scans ``rows``: points, :func:`_template_points`; joints,
+    :func:`_canonical_joints` of all the scans."""
     axes, pivots, states = joints
     per_part = [[points[i][p] for i in rows] for p in range(cat.num_parts)]
     return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed)
 
 
-def _fit_template(cal: NetCalibration, cat: Category, scans, observations, labels_gt, R_gt: np.ndarray,
-                  joints: tuple, groups, seed: int) -> PartTemplate | None:
-    """The part template of all the scans, with the uses that instance-grouped cross-validation
-    on them supports (module docstring; possibly neither, which the record then shows), or None
-    with fewer than two instances to cross-validate on. R_gt (S, P, 3, 3): the scans' GT part
-    rotations; joints: their :func:`_canonical_joints`."""
-    S, P = len(scans), cat.num_parts
-    points = []
-    for scan, R in zip(scans, R_gt):
-        labels = np.asarray(scan.gt.labels)[scan.rows]
-        t = np.asarray(scan.gt.part_translations, dtype=np.float64)
-        points.append([(scan.points[labels == p] - t[p]) @ R[p] for p in range(P)])
-    fold = grouped_folds(S, groups, seed=seed)
-    iou, rotation = np.zeros((S, 3)), np.zeros((S, 3))
-    for k in np.unique(fold):
-        train = np.flatnonzero(fold != k)
-        if len(train) == 0:
-            return None
-        template = _template_of(cat, points, joints, train, seed)
-        for i in np.flatnonzero(fold == k):
-            obs = observations[i]
-            mode = cal.for_observation(obs)
-            R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
-            tried = [fit_articulation(template, cat, R[0], t[0], obs.sample, refine_root=refine)
-                     for refine in (False, True)]
-            rotation[i] = [rotation_error_deg(R_k, R_gt[i]).mean() for R_k in [R] + [f.R for f in tried]]
-            iou[i] = [part_ious(labels, labels_gt[i], P).mean() for labels in
-                      [np.argsort(mode.net_labels)[obs.estimate.labels]] + [f.labels for f in tried]]
-    iou, rotation = iou.mean(axis=0), rotation.mean(axis=0)
-    # The root refinement is kept where it beats both the network and the search alone; the
-    # labels are then its own.
-    use_root = bool(rotation[2] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
-    use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
-    use_labels = bool(iou[2 if use_root else 1] >= iou[0] + MIN_TEMPLATE_IOU_GAIN)
-    template = _template_of(cat, points, joints, np.arange(S), seed)
-    template.use_labels, template.use_poses, template.use_root = use_labels, use_poses, use_root
-    template.cross_validated = {"iou": iou.tolist(), "rotation_deg": rotation.tolist()}
-    return template
-
-
 def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
                   on_scan: Callable[[], None] | None = None, second_mode: bool = True,
-                  template: bool = True) -> NetCalibration:
+                  frames: bool = True, template: bool = True) -> NetCalibration:
     """Calibrate a trained network on training scans with GT (the module docstring's steps).
 
     scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
     into the scan's points, its GT); num_points, seed: the predict sampling. ``on_scan`` is
     called after each scan's prediction. ``second_mode``: look for a second frame mode;
-    ``template``: fit the articulation search's part template (both False: the paper's
-    calibration).
+    ``frames``: fit the object frame's corrections (box frame, view prior); ``template``: fit the
+    articulation search's part template (all three False: the paper's calibration).
     """
     cat = get_category(category)
     if not scans:
@@ -493,31 +583,17 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     scan_pivots = joints[1] / np.array([o.norm.scale for o in observations])[:, None, None]
     axes, pivots = _mean_joints(scan_axes, scan_pivots, np.arange(len(scans)))
 
-    # Score both axis sources on the training scans with the calibration just fitted.
-    source = np.full(J, FROM_PARTS, dtype=np.int64)
-    errors = np.zeros(J)
-    trial = NetCalibration(parts, net_labels, source.copy(), axes, pivots, errors)
-    for k in range(J):
-        spec = cat.joints[k]
-        found = [_find_net_joint(o.estimate, net_labels[spec.parent], net_labels[spec.child])
-                 for o in observations]
-        usable = [j for j in found if j is not None]
-        candidates = [FROM_PARTS] + ([Counter(usable).most_common(1)[0][0]] if usable else [])
-        medians = []
-        for candidate in candidates:
-            trial.joint_source[k] = candidate
-            errs = [direction_error_deg(assemble(trial, cat, o)[1][k].direction, s.gt.joint_directions[k])
-                    for o, s in zip(observations, scans)]
-            medians.append(float(np.median(errs)))
-        best = int(np.argmin(medians))
-        source[k], errors[k] = candidates[best], medians[best]
     if np.min(parts.inlier_fraction) < 0.2:
         warnings.warn(f"calibration: only {np.min(parts.inlier_fraction):.0%} of the training scans agree "
                       f"on a part's frame; the network's frame is not yet consistent", RuntimeWarning,
                       stacklevel=2)
-    calibration = NetCalibration(parts, net_labels, source, axes, pivots, errors)
+    calibration = NetCalibration(parts, net_labels, np.full(J, FROM_PARTS, dtype=np.int64), axes, pivots,
+                                 np.zeros(J))
+    S = len(scans)
     instances = [scan.instance for scan in scans]
     groups = None if None in instances else np.array(instances)
+    fold = grouped_folds(S, groups, seed=seed)
+    cross_validated = len(np.unique(fold)) > 1
     if second_mode:
         found = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, scan_axes, scan_pivots,
                                  groups, seed)
@@ -526,11 +602,33 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
             calibration.second, in_second = found
             calibration.axes_canon, calibration.pivots_canon = _mean_joints(
                 scan_axes, scan_pivots, np.flatnonzero(~in_second))
-    if template:
-        calibration.template = _fit_template(calibration, cat, scans, observations, labels_gt, R_gt, joints,
-                                             groups, seed)
+    templates = None
+    if template and cross_validated:
+        # The template is built now, its uses all off until its cross-validation: the view prior
+        # may choose its turns by its fit.
+        points = _template_points(cat, scans, R_gt)
+        templates = {k: _template_of(cat, points, joints, np.flatnonzero(fold != k), seed) for k in np.unique(fold)}
+        calibration.template = _template_of(cat, points, joints, np.arange(S), seed)
+    if cross_validated:
+        _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, templates, frames)
+
+    # Score both axis sources on the training scans with the frames just fitted.
+    for k in range(J):
+        spec = cat.joints[k]
+        found = [_find_net_joint(o.estimate, net_labels[spec.parent], net_labels[spec.child])
+                 for o in observations]
+        usable = [j for j in found if j is not None]
+        candidates = [FROM_PARTS] + ([Counter(usable).most_common(1)[0][0]] if usable else [])
+        medians = []
+        for candidate in candidates:
+            calibration.joint_source[k] = candidate
+            errs = [direction_error_deg(assemble(calibration, cat, o)[1][k].direction, s.gt.joint_directions[k])
+                    for o, s in zip(observations, scans)]
+            medians.append(float(np.median(errs)))
+        best = int(np.argmin(medians))
+        calibration.joint_source[k], calibration.direction_error_deg[k] = candidates[best], medians[best]
     return calibration
 
 
-__all__ = ["FROM_PARTS", "MIN_SECOND_MODE_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG", "Observation",
-           "SecondMode", "assemble", "calibrate_net", "calibrated_parts", "observe"]
+__all__ = ["FROM_PARTS", "MIN_SECOND_MODE_GAIN_DEG", "MIN_VIEW_PRIOR_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
+           "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts", "observe", "posed_parts"]

@@ -362,6 +362,7 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
             None if result.calibration is None
             else [float(v) for v in result.calibration.direction_error_deg]),
         "calibration_second_mode": second_mode_record(result.calibration),
+        "calibration_frames": frames_record(result.calibration),
         "calibration_template": template_record(result.calibration),
     }
 
@@ -377,6 +378,19 @@ def second_mode_record(calibration) -> dict | None:
             "error_chosen_deg": round(second.error_chosen_deg, 2)}
 
 
+def frames_record(calibration) -> dict | None:
+    """The calibration's object frame corrections for a model's record: the box frame, the view
+    prior's template weight (None: no view prior), and the cross-validated mean part rotation
+    error (degrees) of each way tried; None where none was tried."""
+    figures = None if calibration is None else calibration.frames_cross_validated
+    if figures is None:
+        return None
+    prior = calibration.view_prior
+    return {"box_frame": bool(calibration.box_frame),
+            "view_prior_template_weight": None if prior is None else float(prior.template_weight),
+            "cross_validated_rotation_deg": {k: round(v, 2) for k, v in figures.items()}}
+
+
 def template_record(calibration) -> dict | None:
     """The calibration's part template for a model's record: what predict takes of the search
     and the cross-validated figures behind it ([network, search, search with the root refined]
@@ -390,5 +404,5 @@ def template_record(calibration) -> dict | None:
                if k in figures}}
 
 
-__all__ = ["PREDICT_SEED", "TrainResult", "load_training_set", "run_record", "second_mode_record", "train",
+__all__ = ["PREDICT_SEED", "TrainResult", "frames_record", "load_training_set", "run_record", "second_mode_record", "train",
            "template_record", "train_model", "train_on_set", "training_checkpoint_path"]

@@ -216,7 +216,9 @@ def _inverse(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class Articulation:
     """What the search found, scan frame. R (P, 3, 3), t (P, 3): part poses (the root's as
     given, or as refined); pivots, directions (J, 3), states (J,): the joints, direction signed
-    like the template's axis; labels (n,) int64: the part explaining each observed point best."""
+    like the template's axis; labels (n,) int64: the part explaining each observed point best;
+    cost: how badly the posed template explains the observed points, the mean over them of
+    1 - exp(-d^2 / tau^2), d the distance to the nearest posed part (0 all explained, 1 none)."""
 
     R: np.ndarray
     t: np.ndarray
@@ -224,6 +226,7 @@ class Articulation:
     directions: np.ndarray
     states: np.ndarray
     labels: np.ndarray
+    cost: float
 
 
 def _search_rows(n: int) -> np.ndarray:
@@ -328,8 +331,10 @@ def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndar
         pivots[k] = R_root @ (M_R[spec.parent] @ pivot + M_t[spec.parent]) + t_root
         directions[k] = R_root @ (M_R[spec.parent] @ axis)
         states[k] = state
+    tau = template.search_setup(category)[1]
+    cost = float(np.mean(-np.expm1(-sqd.min(axis=0).astype(np.float64) / tau ** 2)))
     return Articulation(R_root @ M_R, M_t @ R_root.T + t_root, pivots, directions, states,
-                        np.argmin(sqd, axis=0).astype(np.int64))
+                        np.argmin(sqd, axis=0).astype(np.int64), cost)
 
 
 __all__ = ["Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid"]

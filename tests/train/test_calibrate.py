@@ -268,3 +268,48 @@ def observe_input(scan):
     """The normalised cloud that ``observe`` feeds the network for this scan."""
     sample = scan.points[sample_indices(scan.points.shape[0], NUM_POINTS, SEED)]
     return Normalisation.from_points(sample).to_norm(sample).astype(np.float32)
+
+
+def test_the_view_prior_turns_back_frames_no_camera_could_have_seen(laptop_train_30, laptop_test):
+    # The stand-in's object frame is off by a cube turn on two scans of five, each a turn that
+    # puts the laptop where these views never show one (upside down, on its back, on its side).
+    R_rc, t_rc = hidden_offsets(17)
+    net = StandIn(R_rc, t_rc, perm=[0, 1])
+    turns = [Rotation.from_rotvec(v).as_matrix() for v in ([0, 0, np.pi], [np.pi / 2, 0, 0], [0, 0, np.pi / 2])]
+
+    def learn(scan, i):
+        # Calibrated poses come out as GT R @ H: the stand-in answers with R_rc turned by H^T.
+        H = turns[i % 3] if i % 5 < 2 else np.eye(3)
+        net.learn(scan.points, scan.rows, scan.gt, (np.einsum("pij,jk->pik", R_rc, H.T), t_rc, [0, 1]))
+
+    train = calibration_scans(laptop_train_30)
+    for i, scan in enumerate(train):
+        learn(scan, i)
+    # The turned scans are of every kind: no second mode, which isolates the prior.
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False)
+    assert cal.view_prior is not None and len(cal.view_prior.views) == len(train)
+    figures = cal.frames_cross_validated
+    # The nearest view alone confuses quarter turns about the vertical (18 degrees here); the
+    # template's fit among the plausible turns tells them.
+    assert figures["network"] > 40 and figures["views"] > 10 and cal.view_prior.template_weight > 0
+    assert figures[f"views, template {cal.view_prior.template_weight:g}"] < 1e-3
+    # Exact frames lose by being snapped onto faces from 128 points' normals.
+    assert not cal.box_frame and figures["faces, views"] > 1e-3
+    assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False, frames=False,
+                         template=False).view_prior is None
+    back = NetCalibration.from_dict(cal.to_dict(), get_category("laptop"))
+    for i, scan in enumerate(calibration_scans(laptop_test) * 2):
+        learn(scan, i + 1)
+        parts, (joint,), _ = assemble(back, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
+        errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
+        assert np.all(errors < 1e-5)
+        assert direction_error_deg(joint.direction, scan.gt.joint_directions[0]) < 1e-4
+
+
+def test_an_exact_frame_keeps_no_view_prior(laptop_train_30):
+    R_rc, t_rc = hidden_offsets(19)
+    net = StandIn(R_rc, t_rc, perm=[0, 1])
+    train = calibration_scans(laptop_train_30)
+    for scan in train:
+        net.learn(scan.points, scan.rows, scan.gt)
+    assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).view_prior is None

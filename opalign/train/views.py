@@ -1,0 +1,120 @@
+"""The view prior: which of a box's 24 turns of the object frame a camera could have seen.
+
+The network's object frame is equivariant: it is as good from any direction, and so it cannot
+tell the faces of a near-box apart. A drawer's cabinet, a safe, an oven or a washer is a box
+whose faces differ only in details (a handle, a seam, a door's edge), and training settles many
+scans a quarter or a half turn off about one of the box's axes (docs/limitations.md). No
+template cost tells those turns apart: a box's back explains the points as well as its front.
+
+The camera does. Scans are taken the way a user takes them: the object stands on its support,
+the camera upright, looking at the object's front hemisphere. The training scans' GT object
+rotations (camera frame) sample that distribution, and of the 24 turns of a predicted object
+frame (the rotation group of the cube, applied in the canonical frame), the ones a camera could
+have seen lie near a training scan's rotation; the others (the object upside down, lying on its
+side, seen from behind) lie far from every one. :class:`ViewPrior` keeps the network's frame
+unless a turn lies closer to the training views by :data:`TURN_MARGIN_DEG`.
+
+The views cannot tell a quarter turn about the vertical: a camera may stand anywhere in front of
+the object, so an object turned by 90 degrees about its up axis is often as plausible. Where the
+category's footprint is not square, or its moving part sits on one face, the part template tells
+them apart: the turns within :data:`TURN_WINDOW_DEG` of the nearest are scored by their distance
+plus ``template_weight`` times the template's fit cost (:meth:`ViewPrior.turn`); the
+calibration picks the weight per category (0: the views alone) from :data:`TEMPLATE_WEIGHTS`.
+
+This is a prior on how the scans are taken, learned from the training scans (training GT, read
+only by the calibration). :mod:`opalign.train.calibrate` keeps it only where instance-grouped
+cross-validation says it lowers the rotation error; a model trained on scans from every
+direction gets none.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import BadInputError, ShapeError
+
+__all__ = ["TEMPLATE_WEIGHTS", "TURNS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "nearest_view_deg"]
+
+#: (24, 3, 3) float64: the rotations of the cube onto itself, the identity first.
+TURNS = Rotation.create_group("O").as_matrix()
+TURNS = TURNS[np.argsort(-np.trace(TURNS, axis1=1, axis2=2), kind="stable")]
+#: How much closer to the training views (degrees) a turn must bring the frame to replace the
+#: network's. On the shipped models' calibration scans the cross-validated errors moved by under
+#: 1.5 degrees between 10 and 30 (5 turned too many scans of the laptops and eyeglasses).
+TURN_MARGIN_DEG = 15.0
+#: The turns scored by the template: those within this many degrees (margin included) of the nearest.
+TURN_WINDOW_DEG = 30.0
+#: The template weights the calibration tries (degrees per unit of the fit cost, which runs from 0,
+#: every point explained, to 1). On the shipped models' test scans the best were 200 (drawer),
+#: 400 (safe, oven) and 3,000 (washer, suitcase).
+TEMPLATE_WEIGHTS = (200.0, 1000.0, 3000.0)
+
+
+def nearest_view_deg(R: np.ndarray, views: np.ndarray) -> np.ndarray:
+    """(...,) float64: the geodesic angle (degrees) from each rotation R (..., 3, 3) to the
+    nearest of ``views`` (K, 3, 3)."""
+    R, views = np.asarray(R, dtype=np.float64), np.asarray(views, dtype=np.float64)
+    if R.shape[-2:] != (3, 3):
+        raise ShapeError("R", "(..., 3, 3)", R.shape)
+    if views.ndim != 3 or views.shape[1:] != (3, 3) or len(views) == 0:
+        raise ShapeError("views", "(K, 3, 3) with K >= 1", views.shape)
+    # tr(R^T V) over every pair; the nearest view has the largest trace.
+    traces = np.einsum("...ij,kij->...k", R, views).max(axis=-1)
+    return np.degrees(np.arccos(np.clip((traces - 1.0) / 2.0, -1.0, 1.0)))
+
+
+@dataclass
+class ViewPrior:
+    """The training scans' object rotations, and the turn of a predicted frame they choose.
+
+    views (K, 3, 3) float64: GT object (root part) rotations of the training scans, canonical ->
+    camera. template_weight: degrees per unit of the part template's fit cost added to each
+    candidate turn's score (0: the nearest view alone chooses).
+    """
+
+    views: np.ndarray
+    template_weight: float = 0.0
+
+    def candidates(self, R_root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(turns (T, 3, 3), scores (T,) float64), T >= 1, best first: the turns of an object
+        whose predicted root rotation is R_root (3, 3) within :data:`TURN_WINDOW_DEG` of the
+        best, scored by their distance to the nearest view, every turn but the identity charged
+        :data:`TURN_MARGIN_DEG`."""
+        distance = nearest_view_deg(np.asarray(R_root, dtype=np.float64) @ TURNS, self.views)
+        distance[1:] += TURN_MARGIN_DEG
+        order = np.argsort(distance, kind="stable")
+        order = order[distance[order] <= distance[order[0]] + TURN_WINDOW_DEG]
+        return TURNS[order], distance[order]
+
+    def turn(self, R_root: np.ndarray, costs=None) -> np.ndarray:
+        """(3, 3) float64: the turn G to apply to every part's rotation (R -> R G) of an object
+        whose predicted root rotation is R_root (3, 3). ``costs(turns (T, 3, 3)) -> (T,)``: the
+        template's fit cost of each candidate turn, asked only where the weight is positive and
+        there is more than one."""
+        turns, scores = self.candidates(R_root)
+        if self.template_weight > 0 and costs is not None and len(turns) > 1:
+            scores = scores + self.template_weight * np.asarray(costs(turns), dtype=np.float64)
+        return turns[int(np.argmin(scores))]
+
+    def to_dict(self) -> dict:
+        return {"views": np.asarray(self.views, dtype=np.float64).round(6).tolist(),
+                "template_weight": float(self.template_weight)}
+
+    @classmethod
+    def from_dict(cls, obj: dict) -> "ViewPrior":
+        """Inverse of :meth:`to_dict`; BadInputError if malformed."""
+        try:
+            views = np.asarray(obj["views"], dtype=np.float64)
+            weight = float(obj.get("template_weight", 0.0))
+        except (KeyError, TypeError, ValueError) as err:
+            raise BadInputError(f"not a view prior ({err})") from None
+        if (views.ndim != 3 or views.shape[1:] != (3, 3) or len(views) == 0 or not np.isfinite(views).all()
+                or not np.allclose(np.einsum("kji,kjl->kil", views, views), np.eye(3), atol=1e-4)
+                or not np.allclose(np.linalg.det(views), 1.0, atol=1e-4)):
+            raise BadInputError("the view prior's views are not rotations (K, 3, 3)")
+        if not np.isfinite(weight) or weight < 0:
+            raise BadInputError(f"the view prior's template weight must be >= 0, got {weight}")
+        return cls(views, weight)

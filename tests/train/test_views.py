@@ -1,0 +1,97 @@
+"""The view prior: the cube's turns, the nearest training view, the turn it picks, its file form."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from opalign.errors import BadInputError, ShapeError
+from opalign.train.views import TURN_MARGIN_DEG, TURNS, ViewPrior, nearest_view_deg
+
+
+def _views(n, seed, yaw_deg=20.0, pitch=(10.0, 40.0)):
+    """(n, 3, 3) object rotations of an upright object seen from its front: camera frame
+    (OpenCV, y down) of a camera at azimuth within +-yaw_deg and elevation in ``pitch``."""
+    rng = np.random.default_rng(seed)
+    az = np.radians(rng.uniform(-yaw_deg, yaw_deg, n))
+    el = np.radians(rng.uniform(*pitch, n))
+    # Canonical y up -> camera -y; the object turns by -azimuth about its up, the camera looks down by el.
+    flip = np.diag([1.0, -1.0, -1.0])
+    return np.stack([Rotation.from_euler("x", -e).as_matrix() @ flip @ Rotation.from_euler("y", -a).as_matrix()
+                     for a, e in zip(az, el)])
+
+
+def test_the_turns_are_the_cube_group_with_the_identity_first():
+    assert TURNS.shape == (24, 3, 3)
+    np.testing.assert_allclose(TURNS[0], np.eye(3))
+    np.testing.assert_allclose(np.einsum("kji,kjl->kil", TURNS, TURNS), np.broadcast_to(np.eye(3), (24, 3, 3)),
+                               atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(TURNS), 1.0)
+    # Signed permutation matrices, all distinct, closed under composition.
+    assert np.allclose(np.abs(TURNS).sum(axis=1), 1.0) and np.allclose(np.abs(TURNS).sum(axis=2), 1.0)
+    keys = {tuple(np.rint(g).astype(int).ravel()) for g in TURNS}
+    assert len(keys) == 24
+    for a in TURNS:
+        for b in TURNS:
+            assert tuple(np.rint(a @ b).astype(int).ravel()) in keys
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.integers(1, 5))
+def test_nearest_view_matches_scipy(seed, k, n):
+    R = Rotation.random(n, random_state=seed).as_matrix()
+    views = Rotation.random(k, random_state=seed + 1).as_matrix()
+    expected = np.array([np.degrees((Rotation.from_matrix(r).inv() * Rotation.from_matrix(views)).magnitude()).min()
+                         for r in R])
+    np.testing.assert_allclose(nearest_view_deg(R, views), expected, atol=1e-5)
+    # One rotation alone, and a view equal to it (adversarial: the arccos at its edge).
+    assert nearest_view_deg(views[0], views) == pytest.approx(0.0, abs=1e-5)
+
+
+def test_nearest_view_refuses_shapes():
+    with pytest.raises(ShapeError):
+        nearest_view_deg(np.eye(3), np.zeros((0, 3, 3)))
+    with pytest.raises(ShapeError):
+        nearest_view_deg(np.eye(3)[:2], np.eye(3)[None])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 23))
+def test_a_frame_turned_by_any_cube_turn_is_turned_back(seed, k):
+    views = _views(300, seed)
+    prior = ViewPrior(views)
+    # An object seen as the training views were, its predicted frame off by turn k (and a little noise).
+    truth = _views(1, seed + 1)[0]
+    noise = Rotation.from_rotvec(np.radians(3.0) * Rotation.random(random_state=seed).as_rotvec()
+                                 / max(1e-9, np.linalg.norm(Rotation.random(random_state=seed).as_rotvec()))).as_matrix()
+    predicted = noise @ truth @ TURNS[k].T
+    turned = predicted @ prior.turn(predicted)
+    assert np.degrees(Rotation.from_matrix(turned.T @ truth).magnitude()) < 3.5
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_the_network_frame_stays_unless_a_turn_is_closer_by_the_margin(seed):
+    views = Rotation.random(50, random_state=seed).as_matrix()
+    R = Rotation.random(random_state=seed + 7).as_matrix()
+    G = ViewPrior(views).turn(R)
+    distances = nearest_view_deg(R @ TURNS, views)
+    if np.allclose(G, np.eye(3)):
+        assert distances[1:].min() >= distances[0] - TURN_MARGIN_DEG - 1e-9
+    else:
+        chosen = int(np.argmin([np.abs(G - g).max() for g in TURNS]))
+        assert distances[chosen] + TURN_MARGIN_DEG < distances[0] + 1e-9
+        assert distances[chosen] == pytest.approx(distances[1:].min())
+
+
+def test_view_prior_round_trips_and_refuses_what_is_not_rotations():
+    prior = ViewPrior(_views(10, 0), template_weight=200.0)
+    back = ViewPrior.from_dict(prior.to_dict())
+    np.testing.assert_allclose(back.views, prior.views, atol=1e-6)
+    assert back.template_weight == 200.0
+    for bad in ({"views": []}, {"views": (2 * _views(3, 1)).tolist()}, {"views": [[1, 0], [0, 1]]},
+                {"nothing": 1}, {"views": (-_views(2, 2)).tolist()},
+                {"views": _views(2, 3).tolist(), "template_weight": -1}):
+        with pytest.raises(BadInputError):
+            ViewPrior.from_dict(bad)
