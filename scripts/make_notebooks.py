@@ -436,9 +436,11 @@ TRAINING = [
     training scans). Where the network reads many scans the other way round (a laptop turned
     half round, base and lid swapped), it also learns that second frame mode and a classifier
     that tells it; with a dozen training scans there are too few for one. Last, it pools the
-    training scans' parts at rest into a part template and tries the articulation search on
-    them, cross-validated by object instance: `predict` takes the search's labels, its
-    moving-part poses and its refinement of the root pose only where each helped. `predict` applies exactly this.
+    training scans' parts at rest into a part template and tries, cross-validated by object
+    instance, the object frame's corrections (snapping it onto the faces it sees, turning it by
+    the training views) and the articulation search: `predict` takes the corrections, the
+    search's labels, its moving-part poses and its refinement of the root pose only where each
+    helped. `predict` applies exactly this.
     """),
     code("""
     from opalign.categories import get_category
@@ -456,6 +458,12 @@ TRAINING = [
     print("second frame mode:", "none" if second is None else
           f"{second.share:.0%} of the scans, rotation error {second.error_first_deg:.0f} -> "
           f"{second.error_chosen_deg:.0f} deg")
+    frames = calibration.frames_cross_validated
+    if frames is not None:
+        prior = calibration.view_prior
+        print(f"object frame: snapped onto faces {calibration.box_frame}, turned by the views "
+              f"{prior is not None}; cross-validated rotation error {frames['network']:.0f} deg as the network "
+              f"has it, {min(frames.values()):.0f} at best")
     template = calibration.template
     if template is None:
         print("part template: none (too few object instances to cross-validate on)")

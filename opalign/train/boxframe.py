@@ -38,7 +38,7 @@ FACE_CONE_DEG = 30.0
 #: Pairing rounds; the pairing is usually settled after two or three.
 ROUNDS = 10
 #: The starting frame's pull, as a share of the paired normals' count.
-START_WEIGHT = 0.05
+START_WEIGHT = 0.01
 
 
 def surface_normals(points: np.ndarray, k: int = NORMAL_NEIGHBOURS) -> tuple[np.ndarray, np.ndarray]:

@@ -54,7 +54,7 @@ from ..categories import PRISMATIC, Category, get_category
 from ..data.normalise import Normalisation, sample_indices
 from ..errors import BadInputError
 from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
-from ..eval.metrics import best_permutation, direction_error_deg, part_ious, rotation_error_deg
+from ..eval.metrics import best_permutation, direction_error_deg, matched_part_ious, rotation_error_deg
 from ..methods.base import JointEstimate, PartPose
 from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, grouped_folds, part_geometry
 from .template import PartTemplate, build_template, fit_articulation
@@ -76,8 +76,9 @@ MIN_SECOND_MODE_GAIN_DEG = 2.0
 #: Cross-validated gains that make predict take the articulation search's labels (mean part
 #: IoU), and its child poses and joint states (mean part rotation error, degrees).
 MIN_TEMPLATE_IOU_GAIN, MIN_TEMPLATE_ROTATION_GAIN_DEG = 0.01, 0.5
-#: Cross-validated drop of the mean part rotation error (degrees) that keeps the view prior.
-MIN_VIEW_PRIOR_GAIN_DEG = 1.0
+#: Cross-validated drop of the mean part rotation error (degrees) that keeps a correction of the
+#: object frame; of corrections within FRAME_TIE_DEG of the best, the simplest is kept.
+MIN_VIEW_PRIOR_GAIN_DEG, FRAME_TIE_DEG = 1.0, 0.5
 
 
 @dataclass
@@ -471,6 +472,15 @@ def _held_out(cal: NetCalibration, R_gt: np.ndarray, train: np.ndarray, template
     return dataclasses.replace(cal, view_prior=prior, template=template, box_frame=box_frame)
 
 
+def _scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.ndarray, P: int
+            ) -> tuple[float, float]:
+    """(mean part IoU, mean part rotation error, degrees) of one output (labels (n,), R (P, 3, 3))
+    as the evaluation scores it (SPEC section 4): under the part correspondence with the best
+    mean IoU, which a poor segmentation may make other than the category order."""
+    perm, ious = matched_part_ious(labels, labels_gt, P)
+    return float(ious.mean()), float(rotation_error_deg(R[list(perm)], R_gt).mean())
+
+
 def _way_name(box: bool, weight: float | None) -> str:
     """A way of correcting the object frame, for the record: "network", "faces", "views",
     "faces, views", "views, template 200"..."""
@@ -490,8 +500,9 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     The choices are made together, since the search moves the parts that a frame correction
     leaves wrong: each way of correcting the frame (none; the box frame or not, times no view
     prior, the nearest view, or the views and the template's fit at each of
-    :data:`TEMPLATE_WEIGHTS`) is scored with its best use of the search, and a correction is
-    kept where it beats none by :data:`MIN_VIEW_PRIOR_GAIN_DEG`. Under the chosen way, the
+    :data:`TEMPLATE_WEIGHTS`) is scored with its best use of the search; the simplest within
+    :data:`FRAME_TIE_DEG` of the best is kept where it beats none by
+    :data:`MIN_VIEW_PRIOR_GAIN_DEG`. Under the chosen way, the
     search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
     :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement where it beats both the
     network and the search alone, the labels then its own."""
@@ -510,12 +521,12 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
                 mode, R, t = posed_parts(held, cat, obs)
                 tried = [] if template is None else [
                     fit_articulation(template, cat, R[0], t[0], obs.sample, refine_root=refine) for refine in (False, True)]
-                rotation[i, w] = [rotation_error_deg(R_k, R_gt[i]).mean() for R_k in [R] + [f.R for f in tried]]
-                iou[i, w] = [part_ious(labels, labels_gt[i], P).mean() for labels in
-                             [np.argsort(mode.net_labels)[obs.estimate.labels]] + [f.labels for f in tried]]
+                outputs = [(np.argsort(mode.net_labels)[obs.estimate.labels], R)] + [(f.labels, f.R) for f in tried]
+                iou[i, w], rotation[i, w] = np.array([_scored(*out, labels_gt[i], R_gt[i], P) for out in outputs]).T
     iou, rotation = iou.mean(axis=0), rotation.mean(axis=0)
     best = rotation.min(axis=1)
-    w = int(np.argmin(best))
+    # The simplest way (``ways`` runs from simple to elaborate) within FRAME_TIE_DEG of the best.
+    w = int(np.flatnonzero(best <= best.min() + FRAME_TIE_DEG)[0])
     if best[w] > best[0] - MIN_VIEW_PRIOR_GAIN_DEG:
         w = 0
     box, weight = ways[w]

@@ -1,0 +1,97 @@
+"""The box frame: normals against a scipy reference, and the snap onto a box's faces."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from opalign.errors import ShapeError
+from opalign.train.boxframe import FLATNESS_MAX, align_to_faces, surface_normals
+
+
+def _reference_normals(points, k):
+    _, idx = cKDTree(points).query(points, k + 1)
+    normals, flatness = [], []
+    for row in idx:
+        hood = points[row] - points[row].mean(axis=0)
+        values, vectors = np.linalg.eigh(hood.T @ hood)
+        normals.append(vectors[:, 0])
+        flatness.append(values[0] / values.sum())
+    return np.array(normals), np.array(flatness)
+
+
+def _box_faces(n, seed, size=(0.6, 0.4, 0.5), faces=(0, 1, 2)):
+    """(n, 3) points on the +x, +y, +z faces (those in ``faces``) of a box centred at 0."""
+    rng = np.random.default_rng(seed)
+    half = np.asarray(size) / 2
+    points = []
+    for i in range(n):
+        axis = faces[i % len(faces)]
+        p = rng.uniform(-half, half)
+        p[axis] = half[axis]
+        points.append(p)
+    return np.array(points)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([4, 8, 16]))
+def test_normals_match_a_scipy_reference(seed, k):
+    points = np.random.default_rng(seed).normal(size=(200, 3))
+    normals, flatness = surface_normals(points, k)
+    ref_normals, ref_flatness = _reference_normals(points, k)
+    np.testing.assert_allclose(flatness, ref_flatness, atol=1e-6)
+    # Unsigned, and only defined where the smallest eigenvalue is well apart from the next.
+    np.testing.assert_allclose(np.abs(np.sum(normals * ref_normals, axis=1)), 1.0, atol=1e-3)
+
+
+def test_a_plane_is_flat_and_its_normal_is_the_planes():
+    rng = np.random.default_rng(0)
+    points = np.c_[rng.uniform(-1, 1, (300, 2)), np.zeros(300)] @ Rotation.random(random_state=1).as_matrix().T
+    normals, flatness = surface_normals(points)
+    assert flatness.max() < 1e-9
+    expected = Rotation.random(random_state=1).as_matrix()[:, 2]
+    np.testing.assert_allclose(np.abs(normals @ expected), 1.0, atol=1e-9)
+
+
+def test_normals_refuse_too_few_points():
+    with pytest.raises(ShapeError):
+        surface_normals(np.zeros((10, 3)), k=16)
+    with pytest.raises(ShapeError):
+        surface_normals(np.zeros((100, 2)))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 25.0))
+def test_a_frame_off_by_up_to_25_degrees_snaps_onto_the_box(seed, off_deg):
+    R_true = Rotation.random(random_state=seed).as_matrix()
+    points = _box_faces(1024, seed) @ R_true.T + np.array([0.1, -0.2, 1.5])
+    axis = np.random.default_rng(seed).normal(size=3)
+    start = R_true @ Rotation.from_rotvec(np.radians(off_deg) * axis / np.linalg.norm(axis)).as_matrix()
+    snapped = align_to_faces(start, *surface_normals(points))
+    # The faces' edges blur the normals near them; the start's weak pull costs a little more.
+    assert np.degrees(Rotation.from_matrix(snapped.T @ R_true).magnitude()) < 1.5
+
+
+def test_one_face_leaves_the_turn_about_its_normal_where_it_was():
+    R_true = Rotation.random(random_state=3).as_matrix()
+    points = _box_faces(600, 3, faces=(2,)) @ R_true.T
+    turn = Rotation.from_rotvec([0.0, 0.0, np.radians(20.0)]).as_matrix()  # about the face's normal
+    tilt = Rotation.from_rotvec([np.radians(10.0), 0.0, 0.0]).as_matrix()
+    start = R_true @ turn @ tilt
+    snapped = align_to_faces(start, *surface_normals(points))
+    # The tilt is taken out, the turn about the normal stays.
+    np.testing.assert_allclose(snapped[:, 2], R_true[:, 2], atol=6e-3)  # 0.3 degrees: the start pulls
+    assert np.degrees(Rotation.from_matrix(snapped.T @ (R_true @ turn)).magnitude()) < 0.5
+
+
+def test_no_flat_point_or_no_face_near_an_axis_leaves_the_frame():
+    R = Rotation.random(random_state=5).as_matrix()
+    rng = np.random.default_rng(5)
+    normals = rng.normal(size=(50, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    np.testing.assert_array_equal(align_to_faces(R, normals, np.full(50, FLATNESS_MAX * 2)), R)
+    # Every normal 45 degrees from all axes of R: none pairs.
+    diagonal = R @ (np.array([1.0, 1.0, 0.0]) / np.sqrt(2))
+    np.testing.assert_array_equal(align_to_faces(R, np.tile(diagonal, (20, 1)), np.zeros(20)), R)
