@@ -23,12 +23,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ShapeError
-from ..kernels import knn
 
-__all__ = ["FACE_CONE_DEG", "FLATNESS_MAX", "NORMAL_NEIGHBOURS", "align_to_faces", "surface_normals"]
+__all__ = ["FACE_CONE_DEG", "FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "align_to_faces", "surface_normals"]
 
-#: Neighbours of each point whose covariance gives its normal (of a 1024-point cloud).
-NORMAL_NEIGHBOURS = 16
+#: Neighbours of each point whose covariance gives its normal (of a 1024-point cloud), and the
+#: points whose normals are estimated (an even subset: the faces need no more).
+NORMAL_NEIGHBOURS, NORMAL_POINTS = 16, 256
 #: A point is on a face where its neighbourhood's smallest covariance eigenvalue is at most this
 #: share of their sum (0 on a plane, 1/3 for isotropic scatter); edges, handles and noise are left out.
 FLATNESS_MAX = 0.05
@@ -41,15 +41,21 @@ ROUNDS = 10
 START_WEIGHT = 0.01
 
 
-def surface_normals(points: np.ndarray, k: int = NORMAL_NEIGHBOURS) -> tuple[np.ndarray, np.ndarray]:
-    """(normals (n, 3) float64 unit, unsigned; flatness (n,) float64 in [0, 1/3]) of points
-    (n, 3), n > k: each point's normal is the smallest-eigenvalue eigenvector of the covariance
-    of it and its k nearest neighbours, its flatness that eigenvalue over their sum."""
+def surface_normals(points: np.ndarray, k: int = NORMAL_NEIGHBOURS, num: int = NORMAL_POINTS
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(normals (m, 3) float64 unit, unsigned; flatness (m,) float64 in [0, 1/3]) at an even
+    subset of m = min(n, num) of the points (n, 3), n > k: each normal is the smallest-eigenvalue
+    eigenvector of the covariance of the point and its k nearest neighbours among all the
+    points, its flatness that eigenvalue over their sum."""
+    from scipy.spatial import cKDTree
+
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] <= k:
         raise ShapeError("points", f"(n, 3) with n > {k}", points.shape)
-    idx, _ = knn(points[None].astype(np.float32), k)
-    hood = np.concatenate([points[:, None], points[idx[0]]], axis=1)
+    rows = np.unique(np.linspace(0, len(points) - 1, min(len(points), num)).astype(np.int64))
+    # The point itself is its own nearest neighbour (distance 0), so k + 1.
+    _, idx = cKDTree(points).query(points[rows], k + 1)
+    hood = points[idx]
     hood -= hood.mean(axis=1, keepdims=True)
     values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", hood, hood))
     flatness = values[:, 0] / np.maximum(values.sum(axis=1), 1e-300)

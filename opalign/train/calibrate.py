@@ -22,7 +22,7 @@ from training scans with GT, what the paper's evaluation fixes:
   (:mod:`opalign.train.views`), the training scans' object rotations, which pick among the 24
   turns of a box the frame a camera could have seen (by the part template's fit too, where that
   helps). Each is kept only where instance-grouped cross-validation says it lowers the mean part
-  rotation error (by :data:`MIN_VIEW_PRIOR_GAIN_DEG`);
+  rotation error (by :data:`MIN_FRAME_GAIN_DEG`);
 - the part template of the articulation search (:mod:`opalign.train.template`): the training
   scans' GT parts at rest, and their hinges and state ranges. Predict takes the search's labels,
   its child poses and joint states, and its refinement of the root part's pose, each only where
@@ -78,7 +78,7 @@ MIN_SECOND_MODE_GAIN_DEG = 2.0
 MIN_TEMPLATE_IOU_GAIN, MIN_TEMPLATE_ROTATION_GAIN_DEG = 0.01, 0.5
 #: Cross-validated drop of the mean part rotation error (degrees) that keeps a correction of the
 #: object frame; of corrections within FRAME_TIE_DEG of the best, the simplest is kept.
-MIN_VIEW_PRIOR_GAIN_DEG, FRAME_TIE_DEG = 1.0, 0.5
+MIN_FRAME_GAIN_DEG, FRAME_TIE_DEG = 1.0, 0.5
 
 
 @dataclass
@@ -302,8 +302,11 @@ def posed_parts(cal: NetCalibration, category: Category, obs: Observation
         R = (snapped @ R[0].T) @ R
     prior = mode.view_prior
     if prior is not None:
+        # Every other point is enough to tell a turn that fits from one that does not.
+        half = obs.sample[::2]
+
         def costs(turns):
-            return [fit_articulation(mode.template, category, R[0] @ G, t[0], obs.sample).cost for G in turns]
+            return [fit_articulation(mode.template, category, R[0] @ G, t[0], half).cost for G in turns]
 
         R = R @ prior.turn(R[0], costs if mode.template is not None else None)
     return mode, R, t
@@ -502,7 +505,7 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     prior, the nearest view, or the views and the template's fit at each of
     :data:`TEMPLATE_WEIGHTS`) is scored with its best use of the search; the simplest within
     :data:`FRAME_TIE_DEG` of the best is kept where it beats none by
-    :data:`MIN_VIEW_PRIOR_GAIN_DEG`. Under the chosen way, the
+    :data:`MIN_FRAME_GAIN_DEG`. Under the chosen way, the
     search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
     :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement where it beats both the
     network and the search alone, the labels then its own."""
@@ -527,7 +530,7 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     best = rotation.min(axis=1)
     # The simplest way (``ways`` runs from simple to elaborate) within FRAME_TIE_DEG of the best.
     w = int(np.flatnonzero(best <= best.min() + FRAME_TIE_DEG)[0])
-    if best[w] > best[0] - MIN_VIEW_PRIOR_GAIN_DEG:
+    if best[w] > best[0] - MIN_FRAME_GAIN_DEG:
         w = 0
     box, weight = ways[w]
     cal.box_frame = box
@@ -641,5 +644,5 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     return calibration
 
 
-__all__ = ["FROM_PARTS", "MIN_SECOND_MODE_GAIN_DEG", "MIN_VIEW_PRIOR_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
+__all__ = ["FROM_PARTS", "MIN_SECOND_MODE_GAIN_DEG", "MIN_FRAME_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
            "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts", "observe", "posed_parts"]

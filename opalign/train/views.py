@@ -48,8 +48,8 @@ TURN_MARGIN_DEG = 15.0
 #: The turns scored by the template: those within this many degrees (margin included) of the nearest.
 TURN_WINDOW_DEG = 30.0
 #: The template weights the calibration tries (degrees per unit of the fit cost, which runs from 0,
-#: every point explained, to 1). On the shipped models' test scans the best were 200 (drawer),
-#: 400 (safe, oven) and 3,000 (washer, suitcase).
+#: every point explained, to 1). The shipped models' calibrations chose 200 (suitcase, scissors,
+#: safe, oven) and 3,000 (drawer, basket, washer).
 TEMPLATE_WEIGHTS = (200.0, 1000.0, 3000.0)
 
 

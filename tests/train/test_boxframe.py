@@ -39,11 +39,16 @@ def _box_faces(n, seed, size=(0.6, 0.4, 0.5), faces=(0, 1, 2)):
 @given(st.integers(0, 2**31 - 1), st.sampled_from([4, 8, 16]))
 def test_normals_match_a_scipy_reference(seed, k):
     points = np.random.default_rng(seed).normal(size=(200, 3))
-    normals, flatness = surface_normals(points, k)
+    normals, flatness = surface_normals(points, k, num=200)
     ref_normals, ref_flatness = _reference_normals(points, k)
     np.testing.assert_allclose(flatness, ref_flatness, atol=1e-6)
     # Unsigned, and only defined where the smallest eigenvalue is well apart from the next.
     np.testing.assert_allclose(np.abs(np.sum(normals * ref_normals, axis=1)), 1.0, atol=1e-3)
+    # An even subset's normals are those of the same points among all of them.
+    rows = np.unique(np.linspace(0, 199, 37).astype(int))
+    sub_normals, sub_flatness = surface_normals(points, k, num=37)
+    np.testing.assert_allclose(sub_flatness, flatness[rows], atol=1e-12)
+    np.testing.assert_allclose(np.abs(np.sum(sub_normals * normals[rows], axis=1)), 1.0, atol=1e-9)
 
 
 def test_a_plane_is_flat_and_its_normal_is_the_planes():
