@@ -42,14 +42,14 @@ __all__ = ["TEMPLATE_WEIGHTS", "TURNS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "V
 TURNS = Rotation.create_group("O").as_matrix()
 TURNS = TURNS[np.argsort(-np.trace(TURNS, axis1=1, axis2=2), kind="stable")]
 #: How much closer to the training views (degrees) a turn must bring the frame to replace the
-#: network's. On the shipped models' calibration scans the cross-validated errors moved by under
-#: 1.5 degrees between 10 and 30 (5 turned too many scans of the laptops and eyeglasses).
+#: network's. With the nearest view alone choosing, the shipped models' cross-validated errors
+#: moved by under 1.5 degrees between 10 and 30 (5 turned too many laptop and eyeglasses scans).
 TURN_MARGIN_DEG = 15.0
 #: The turns scored by the template: those within this many degrees (margin included) of the nearest.
 TURN_WINDOW_DEG = 30.0
 #: The template weights the calibration tries (degrees per unit of the fit cost, which runs from 0,
 #: every point explained, to 1). The shipped models' calibrations chose 200 (suitcase, scissors,
-#: safe, oven) and 3,000 (drawer, basket, washer).
+#: drawer), 1,000 (oven) and 3,000 (basket, washer); the safe's, the nearest view alone.
 TEMPLATE_WEIGHTS = (200.0, 1000.0, 3000.0)
 
 

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
-from opalign.train.views import TURN_MARGIN_DEG, TURNS, ViewPrior, nearest_view_deg
+from opalign.train.views import TURN_MARGIN_DEG, TURN_WINDOW_DEG, TURNS, ViewPrior, nearest_view_deg
 
 
 def _views(n, seed, yaw_deg=20.0, pitch=(10.0, 40.0)):
@@ -95,3 +95,26 @@ def test_view_prior_round_trips_and_refuses_what_is_not_rotations():
                 {"views": _views(2, 3).tolist(), "template_weight": -1}):
         with pytest.raises(BadInputError):
             ViewPrior.from_dict(bad)
+
+
+def test_the_template_weighs_in_among_the_candidates_only():
+    views = _views(300, 4, yaw_deg=75.0)
+    truth = _views(1, 5, yaw_deg=10.0)[0]
+    quarter = Rotation.from_rotvec([0.0, np.pi / 2, 0.0]).as_matrix()  # about the canonical up
+    predicted = truth @ quarter.T
+    turns, scores = ViewPrior(views).candidates(predicted)
+    assert np.all(np.diff(scores) >= 0) and scores[-1] <= scores[0] + TURN_WINDOW_DEG
+    # A quarter turn about the vertical of an object seen from the front stays plausible.
+    assert len(turns) >= 2 and any(np.allclose(predicted @ g, truth, atol=1e-9) for g in turns)
+    asked = []
+
+    def costs(candidates):
+        asked.append(len(candidates))
+        # The template fits the true pose only.
+        return [0.0 if np.allclose(predicted @ g, truth, atol=1e-9) else 0.5 for g in candidates]
+
+    assert np.allclose(predicted @ ViewPrior(views, template_weight=1000.0).turn(predicted, costs), truth)
+    assert asked == [len(turns)]
+    # Weight 0: the nearest view alone, the costs never asked.
+    ViewPrior(views).turn(predicted, costs)
+    assert asked == [len(turns)]
