@@ -78,10 +78,11 @@ def align_to_faces(R: np.ndarray, normals: np.ndarray, flatness: np.ndarray) -> 
         close = np.abs(along) >= cos_cone
         if not close.any():
             return R
-        key = (close, axis)
-        if paired is not None and np.array_equal(paired[0], close) and np.array_equal(paired[1][close], axis[close]):
+        # Each normal's signed axis (0 unpaired); the same pairing again gives the same frame.
+        pairing = np.where(close, (axis + 1) * np.sign(along), 0)
+        if paired is not None and np.array_equal(pairing, paired):
             break
-        paired = key
+        paired = pairing
         targets = np.zeros((int(close.sum()), 3))
         targets[np.arange(len(targets)), axis[close]] = np.sign(along[close])
         # Maximise sum n_i . R e_i + w tr(R^T R_start): the orthogonal Procrustes solution.
