@@ -289,26 +289,38 @@ def calibrated_parts(cal_parts: Calibration, net_labels: np.ndarray, obs: Observ
     return obs.norm.pose_from_norm(*_network_frame_parts(cal_parts, net_labels, obs))
 
 
+def _snapped_parts(mode: NetCalibration, obs: Observation, box_frame: bool
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(R (P, 3, 3), t (P, 3)): the one-mode calibration's part poses (scan frame, category
+    order), the object frame snapped onto the visible faces where ``box_frame``; the snap moves
+    every part with the root (their relative poses kept)."""
+    R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
+    if box_frame:
+        snapped = align_to_faces(R[0], *surface_normals(obs.sample))
+        R = (snapped @ R[0].T) @ R
+    return R, t
+
+
+def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np.ndarray, obs: Observation):
+    """``costs(turns (T, 3, 3)) -> (T,)``: the template's fit cost with the root posed at each
+    turn of R[0] (:meth:`opalign.train.views.ViewPrior.turn`)."""
+    # Every other point is enough to tell a turn that fits from one that does not.
+    half = obs.sample[::2]
+    return lambda turns: [fit_articulation(template, category, R[0] @ G, t[0], half).cost for G in turns]
+
+
 def posed_parts(cal: NetCalibration, category: Category, obs: Observation
                 ) -> tuple[NetCalibration, np.ndarray, np.ndarray]:
     """(the observation's one-mode calibration (:meth:`NetCalibration.for_observation`), R (P, 3, 3),
     t (P, 3)): canonical -> scan frame part poses, category order, the object frame snapped onto
-    the visible faces and turned where the calibration says so. The face snap moves every part
-    with the root (their relative poses kept); a turn of the canonical frame turns each part's."""
+    the visible faces (:func:`_snapped_parts`) and turned where the calibration says so; a turn
+    of the canonical frame turns each part's."""
     mode = cal.for_observation(obs)
-    R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
-    if mode.box_frame:
-        snapped = align_to_faces(R[0], *surface_normals(obs.sample))
-        R = (snapped @ R[0].T) @ R
+    R, t = _snapped_parts(mode, obs, mode.box_frame)
     prior = mode.view_prior
     if prior is not None:
-        # Every other point is enough to tell a turn that fits from one that does not.
-        half = obs.sample[::2]
-
-        def costs(turns):
-            return [fit_articulation(mode.template, category, R[0] @ G, t[0], half).cost for G in turns]
-
-        R = R @ prior.turn(R[0], costs if mode.template is not None else None)
+        costs = None if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
+        R = R @ prior.turn(R[0], costs)
     return mode, R, t
 
 
@@ -466,15 +478,6 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
     return second, in_second
 
 
-def _held_out(cal: NetCalibration, R_gt: np.ndarray, train: np.ndarray, template: PartTemplate | None,
-              box_frame: bool, weight: float | None) -> NetCalibration:
-    """The calibration as fold ``train`` (scan indices) would have it: ``template`` built from
-    those scans, the box frame on or off, and a view prior of their views (R_gt (S, P, 3, 3))
-    with this template weight, or none (None)."""
-    prior = None if weight is None else ViewPrior(R_gt[train, 0], weight)
-    return dataclasses.replace(cal, view_prior=prior, template=template, box_frame=box_frame)
-
-
 def _scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.ndarray, P: int
             ) -> tuple[float, float]:
     """(mean part IoU, mean part rotation error, degrees) of one output (labels (n,), R (P, 3, 3))
@@ -514,18 +517,31 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     ways = [(False, None)] + ([(box, w) for box in (False, True) for w in weights][1:] if frames else [])
     uses = 1 if templates is None else 3  # the network; the search; the search with the root refined
     iou, rotation = np.zeros((S, len(ways), uses)), np.zeros((S, len(ways), uses))
-    for k in np.unique(fold):
-        template = None if templates is None else templates[k]
-        train = np.flatnonzero(fold != k)
+    for i, obs in enumerate(observations):
+        # What predict would do under each way, each piece computed once per scan: the snapped
+        # frame per box setting, its candidate turns and their costs, the search per distinct pose.
+        template = None if templates is None else templates[fold[i]]
+        views = R_gt[fold != fold[i], 0]
+        mode = cal.for_observation(obs)
+        labels = np.argsort(mode.net_labels)[obs.estimate.labels]
+        snapped, scored = {}, {}
         for w, (box, weight) in enumerate(ways):
-            held = _held_out(cal, R_gt, train, template, box, weight)
-            for i in np.flatnonzero(fold == k):
-                obs = observations[i]
-                mode, R, t = posed_parts(held, cat, obs)
+            if box not in snapped:
+                R, t = _snapped_parts(mode, obs, box)
+                turns, scores = ViewPrior(views).candidates(R[0])
+                costs = (_turn_costs(template, cat, R, t, obs)(turns)
+                         if template is not None and len(turns) > 1 else None)
+                snapped[box] = R, t, turns, scores, costs
+            R, t, turns, scores, costs = snapped[box]
+            turn = np.eye(3) if weight is None else ViewPrior(views, weight).choose(turns, scores, costs)
+            key = (box, turn.tobytes())
+            if key not in scored:
+                R_w = R @ turn
                 tried = [] if template is None else [
-                    fit_articulation(template, cat, R[0], t[0], obs.sample, refine_root=refine) for refine in (False, True)]
-                outputs = [(np.argsort(mode.net_labels)[obs.estimate.labels], R)] + [(f.labels, f.R) for f in tried]
-                iou[i, w], rotation[i, w] = np.array([_scored(*out, labels_gt[i], R_gt[i], P) for out in outputs]).T
+                    fit_articulation(template, cat, R_w[0], t[0], obs.sample, refine_root=refine) for refine in (False, True)]
+                outputs = [(labels, R_w)] + [(f.labels, f.R) for f in tried]
+                scored[key] = np.array([_scored(*out, labels_gt[i], R_gt[i], P) for out in outputs]).T
+            iou[i, w], rotation[i, w] = scored[key]
     iou, rotation = iou.mean(axis=0), rotation.mean(axis=0)
     best = rotation.min(axis=1)
     # The simplest way (``ways`` runs from simple to elaborate) within FRAME_TIE_DEG of the best.

@@ -95,8 +95,14 @@ class ViewPrior:
         template's fit cost of each candidate turn, asked only where the weight is positive and
         there is more than one."""
         turns, scores = self.candidates(R_root)
-        if self.template_weight > 0 and costs is not None and len(turns) > 1:
-            scores = scores + self.template_weight * np.asarray(costs(turns), dtype=np.float64)
+        asked = costs is not None and self.template_weight > 0 and len(turns) > 1
+        return self.choose(turns, scores, costs(turns) if asked else None)
+
+    def choose(self, turns: np.ndarray, scores: np.ndarray, costs=None) -> np.ndarray:
+        """(3, 3) float64: the best of :meth:`candidates`' ``turns`` (T, 3, 3) and ``scores`` (T,)
+        once the template's fit costs (T,) of those turns, where given, weigh in."""
+        if self.template_weight > 0 and costs is not None:
+            scores = scores + self.template_weight * np.asarray(costs, dtype=np.float64)
         return turns[int(np.argmin(scores))]
 
     def to_dict(self) -> dict:
