@@ -119,7 +119,7 @@ def score_and_ship(category: str, model: Path, calibration, record: dict, args) 
     the figures) into the package, each atomically."""
     from opalign.eval.runner import evaluate_dir
     from opalign.methods.opalign import OPAlignMethod
-    from opalign.train.loop import frames_record, second_mode_record, template_record
+    from opalign.train.loop import calibration_records
 
     test = _test_dir(Path(args.work), category, args.test_scans)
     evaluation = evaluate_dir(OPAlignMethod.load(str(model)), str(test))
@@ -129,9 +129,7 @@ def score_and_ship(category: str, model: Path, calibration, record: dict, args) 
                          f"--split test", **evaluation.summary},
         "calibration_direction_error_deg": [float(v) for v in calibration.direction_error_deg],
         "calibration_inlier_fraction": [float(v) for v in calibration.parts.inlier_fraction],
-        "calibration_second_mode": second_mode_record(calibration),
-        "calibration_frames": frames_record(calibration),
-        "calibration_template": template_record(calibration),
+        **calibration_records(calibration),
     }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -162,15 +162,20 @@ def half_turn_table(data: Path, summaries: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def _shipped_records(key: str):
+    """(category, section) of each shipped opalign model's record that has the section ``key``."""
+    for category in CATEGORIES:
+        path = ROOT / "opalign" / "models" / "opalign" / f"{category}.json"
+        section = json.loads(path.read_text()).get(key) if path.exists() else None
+        if section:
+            yield category, section
+
+
 def template_table() -> list[str]:
     """What predict takes of each shipped model's articulation search, from its record."""
     lines = ["| category | search labels | search poses | root refined | IoU %, network / search / refined root "
              "| rotation deg, network / search / refined root |", "|---|---|---|---|---|---|"]
-    for category in CATEGORIES:
-        path = ROOT / "opalign" / "models" / "opalign" / f"{category}.json"
-        t = json.loads(path.read_text()).get("calibration_template") if path.exists() else None
-        if not t:
-            continue
+    for category, t in _shipped_records("calibration_template"):
         iou = " / ".join(f"{100 * v:.1f}" for v in t.get("cross_validated_iou", []))
         rot = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_rotation_deg", []))
         flags = " | ".join("yes" if t.get(k) else "no" for k in ("use_labels", "use_poses", "use_root"))
@@ -182,11 +187,7 @@ def frames_table() -> list[str]:
     """How each shipped model's calibration corrects the object frame, from its record."""
     lines = ["| category | box frame | view prior (template weight) | rotation deg: network / views / faces, views "
              "(best template weight each) |", "|---|---|---|---|"]
-    for category in CATEGORIES:
-        path = ROOT / "opalign" / "models" / "opalign" / f"{category}.json"
-        f = json.loads(path.read_text()).get("calibration_frames") if path.exists() else None
-        if not f:
-            continue
+    for category, f in _shipped_records("calibration_frames"):
         figures = f["cross_validated_rotation_deg"]
         views = min(v for k, v in figures.items() if k.startswith("views"))
         faces = min(v for k, v in figures.items() if k.startswith("faces, views"))

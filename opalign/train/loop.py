@@ -361,10 +361,16 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
         "calibration_direction_error_deg": (
             None if result.calibration is None
             else [float(v) for v in result.calibration.direction_error_deg]),
-        "calibration_second_mode": second_mode_record(result.calibration),
-        "calibration_frames": frames_record(result.calibration),
-        "calibration_template": template_record(result.calibration),
+        **calibration_records(result.calibration),
     }
+
+
+def calibration_records(calibration) -> dict:
+    """The record entries of a calibration's second frame mode, frame corrections and part
+    template (each None where it has none)."""
+    return {"calibration_second_mode": second_mode_record(calibration),
+            "calibration_frames": frames_record(calibration),
+            "calibration_template": template_record(calibration)}
 
 
 def second_mode_record(calibration) -> dict | None:
@@ -404,5 +410,5 @@ def template_record(calibration) -> dict | None:
                if k in figures}}
 
 
-__all__ = ["PREDICT_SEED", "TrainResult", "frames_record", "load_training_set", "run_record", "second_mode_record", "train",
+__all__ = ["PREDICT_SEED", "TrainResult", "calibration_records", "frames_record", "load_training_set", "run_record", "second_mode_record", "train",
            "template_record", "train_model", "train_on_set", "training_checkpoint_path"]

@@ -69,6 +69,17 @@ def calibration_scans(scans):
     return [reduce_scan(s, i, config)[1] for i, s in enumerate(scans)]
 
 
+def taught_stand_in(scans, seed=3, perm=(0, 1), **noise):
+    """(net, its calibration scans, R_rc, t_rc): a stand-in with hidden_offsets(seed) that has
+    learnt the answers to ``scans``."""
+    R_rc, t_rc = hidden_offsets(seed)
+    net = StandIn(R_rc, t_rc, perm=list(perm), **noise)
+    train = calibration_scans(scans)
+    for scan in train:
+        net.learn(scan.points, scan.rows, scan.gt)
+    return net, train, R_rc, t_rc
+
+
 def hidden_offsets(seed=3):
     R_rc = Rotation.random(2, random_state=seed).as_matrix()
     t_rc = np.random.default_rng(seed).normal(scale=0.1, size=(2, 3))
@@ -79,11 +90,8 @@ def hidden_offsets(seed=3):
                          [(0.0, 8.0, FROM_PARTS), (2.0, 0.0, 0)])
 def test_calibration_finds_the_hidden_frames_labels_and_the_better_axis(
         laptop_train, laptop_test, part_noise, direction_noise, expected_source):
-    R_rc, t_rc = hidden_offsets()
-    net = StandIn(R_rc, t_rc, perm=[1, 0], part_noise_deg=part_noise, direction_noise_deg=direction_noise)
-    train = calibration_scans(laptop_train)
-    for scan in train:
-        net.learn(scan.points, scan.rows, scan.gt)
+    net, train, R_rc, t_rc = taught_stand_in(laptop_train, perm=[1, 0], part_noise_deg=part_noise,
+                                             direction_noise_deg=direction_noise)
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
     np.testing.assert_array_equal(cal.net_labels, [1, 0])
     assert cal.second is None  # one frame mode
@@ -115,11 +123,7 @@ def test_calibration_finds_the_hidden_frames_labels_and_the_better_axis(
 
 
 def test_calibration_survives_scans_whose_frame_is_wrong(laptop_train):
-    R_rc, t_rc = hidden_offsets(5)
-    net = StandIn(R_rc, t_rc, perm=[0, 1])
-    train = calibration_scans(laptop_train)
-    for scan in train:
-        net.learn(scan.points, scan.rows, scan.gt)
+    net, train, R_rc, t_rc = taught_stand_in(laptop_train, 5)
     # Two of eight answers in a frame turned by 90 degrees: RANSAC leaves them out.
     turn = Rotation.from_rotvec([0, np.pi / 2, 0]).as_matrix()
     for answer in list(net.answers.values())[:2]:
@@ -181,11 +185,7 @@ def test_calibration_learns_a_second_frame_mode_and_assemble_picks_it(laptop_tra
 
 
 def test_calibration_round_trips_and_refuses_another_category(laptop_train):
-    R_rc, t_rc = hidden_offsets()
-    net = StandIn(R_rc, t_rc, perm=[0, 1])
-    train = calibration_scans(laptop_train)
-    for scan in train:
-        net.learn(scan.points, scan.rows, scan.gt)
+    net, train, _, _ = taught_stand_in(laptop_train)
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
     back = NetCalibration.from_dict(cal.to_dict(), get_category("laptop"))
     assert back.to_dict() == cal.to_dict()
@@ -307,9 +307,5 @@ def test_the_view_prior_turns_back_frames_no_camera_could_have_seen(laptop_train
 
 
 def test_an_exact_frame_keeps_no_view_prior(laptop_train_30):
-    R_rc, t_rc = hidden_offsets(19)
-    net = StandIn(R_rc, t_rc, perm=[0, 1])
-    train = calibration_scans(laptop_train_30)
-    for scan in train:
-        net.learn(scan.points, scan.rows, scan.gt)
+    net, train, _, _ = taught_stand_in(laptop_train_30, 19)
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).view_prior is None
