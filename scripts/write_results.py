@@ -185,17 +185,25 @@ def template_table() -> list[str]:
 
 def frames_table() -> list[str]:
     """How each shipped model's calibration corrects the object frame, from its record."""
-    lines = ["| category | box frame | view prior (template weight) | rotation deg: network / views / faces, views "
-             "(best template weight each) |", "|---|---|---|---|"]
+    lines = ["| category | box frame | view prior (template weight, or the turn classifier) | rotation deg: "
+             "network / views / faces, views (best template weight each) / turn classifier (best) |",
+             "|---|---|---|---|"]
     for category, f in _shipped_records("calibration_frames"):
         figures = f["cross_validated_rotation_deg"]
-        views = min(v for k, v in figures.items() if k.startswith("views"))
-        faces = min(v for k, v in figures.items() if k.startswith("faces, views"))
         weight = f["view_prior_template_weight"]
         prior = "no" if weight is None else ("nearest view" if weight == 0 else f"{weight:g}")
+        prior = "classifier" if f.get("view_prior_classifier") else prior
+        views, faces, classified = (_best(figures, lambda k: k.startswith("views") and not k.endswith("classifier")),
+                                    _best(figures, lambda k: k.startswith("faces, views") and not k.endswith("classifier")),
+                                    _best(figures, lambda k: k.endswith("classifier")))
         lines.append(f"| {category} | {'yes' if f['box_frame'] else 'no'} | {prior} "
-                     f"| {figures['network']:.1f} / {views:.1f} / {faces:.1f} |")
+                     f"| {figures['network']:.1f} / {views:.1f} / {faces:.1f} / {classified:.1f} |")
     return lines
+
+
+def _best(figures: dict, named) -> float:
+    """The least of the figures whose way's name ``named(name)`` says; NaN where none is."""
+    return min((v for k, v in figures.items() if named(k)), default=float("nan"))
 
 
 def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], commands: list[str], args) -> None:
@@ -216,7 +224,8 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "Each opalign model's calibration tries, five-fold and grouped by object instance "
                   "(docs/concepts.md), snapping the object frame onto the faces it sees (the box frame) "
                   "and turning it by the training views (the view prior, the part template's fit "
-                  "weighing in at 200, 1,000 or 3,000 degrees per unit of cost), each scored with its "
+                  "weighing in at 200, 1,000 or 3,000 degrees per unit of cost, or the turn classifier "
+                  "choosing among the plausible turns by what the points show), each scored with its "
                   "best use of the articulation search below, and keeps the simplest way within 0.5 "
                   "degrees of the best where that beats none by 1 degree. The figures are the "
                   "cross-validated mean part rotation errors (training scans, not the test split).", "",

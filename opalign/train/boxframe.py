@@ -24,7 +24,8 @@ import numpy as np
 
 from ..errors import ShapeError
 
-__all__ = ["FACE_CONE_DEG", "FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "align_to_faces", "surface_normals"]
+__all__ = ["FACE_CONE_DEG", "FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "align_to_faces", "normal_rows",
+           "surface_normals"]
 
 #: Neighbours of each point whose covariance gives its normal (of a 1024-point cloud), and the
 #: points whose normals are estimated (an even subset: the faces need no more).
@@ -41,6 +42,12 @@ ROUNDS = 10
 START_WEIGHT = 0.01
 
 
+def normal_rows(n: int, num: int = NORMAL_POINTS) -> np.ndarray:
+    """(min(n, num),) int64: the even subset of n points whose normals :func:`surface_normals`
+    estimates, ascending."""
+    return np.unique(np.linspace(0, n - 1, min(n, num)).astype(np.int64))
+
+
 def surface_normals(points: np.ndarray, k: int = NORMAL_NEIGHBOURS, num: int = NORMAL_POINTS
                     ) -> tuple[np.ndarray, np.ndarray]:
     """(normals (m, 3) float64 unit, unsigned; flatness (m,) float64 in [0, 1/3]) at an even
@@ -52,7 +59,7 @@ def surface_normals(points: np.ndarray, k: int = NORMAL_NEIGHBOURS, num: int = N
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] <= k:
         raise ShapeError("points", f"(n, 3) with n > {k}", points.shape)
-    rows = np.unique(np.linspace(0, len(points) - 1, min(len(points), num)).astype(np.int64))
+    rows = normal_rows(len(points), num)
     # The point itself is its own nearest neighbour (distance 0), so k + 1.
     _, idx = cKDTree(points).query(points[rows], k + 1)
     hood = points[idx]

@@ -41,6 +41,7 @@ units are q / s. Column vectors, x = R q + t.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 import warnings
 from collections import Counter
@@ -59,6 +60,7 @@ from ..methods.base import JointEstimate, PartPose
 from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, grouped_folds, part_geometry
 from .template import PartTemplate, build_template, fit_articulation
 from .boxframe import align_to_faces, surface_normals
+from .turns import turn_features
 from .views import TEMPLATE_WEIGHTS, ViewPrior
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
@@ -79,6 +81,10 @@ MIN_TEMPLATE_IOU_GAIN, MIN_TEMPLATE_ROTATION_GAIN_DEG = 0.01, 0.5
 #: Cross-validated drop of the mean part rotation error (degrees) that keeps a correction of the
 #: object frame; of corrections within FRAME_TIE_DEG of the best, the simplest is kept.
 MIN_FRAME_GAIN_DEG, FRAME_TIE_DEG = 1.0, 0.5
+#: A training scan's candidate turn within this many degrees of its GT object rotation is the
+#: right one the turn classifier learns (the turns are 90 degrees or more apart); a scan with
+#: none is left out.
+RIGHT_TURN_DEG = 45.0
 
 
 @dataclass
@@ -95,6 +101,12 @@ class Observation:
     norm: Normalisation
     estimate: object
     timing_ms: dict
+
+    @functools.cached_property
+    def normals(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sample's :func:`opalign.train.boxframe.surface_normals` (normals, flatness),
+        computed once for the box frame and the turn classifier."""
+        return surface_normals(self.sample)
 
 
 def observe(net, points: np.ndarray, num_points: int, seed: int) -> Observation:
@@ -296,7 +308,7 @@ def _snapped_parts(mode: NetCalibration, obs: Observation, box_frame: bool
     every part with the root (their relative poses kept)."""
     R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
     if box_frame:
-        snapped = align_to_faces(R[0], *surface_normals(obs.sample))
+        snapped = align_to_faces(R[0], *obs.normals)
         R = (snapped @ R[0].T) @ R
     return R, t
 
@@ -307,6 +319,16 @@ def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np
     # Every other point is enough to tell a turn that fits from one that does not.
     half = obs.sample[::2]
     return lambda turns: [fit_articulation(template, category, R[0] @ G, t[0], half).cost for G in turns]
+
+
+def _turn_features(R: np.ndarray, t: np.ndarray, obs: Observation):
+    """``features(turns (T, 3, 3), scores (T,), costs (T,) or None) -> (T, TURN_FEATURES)``:
+    :func:`opalign.train.turns.turn_features` of the root posed at each turn of R[0], t[0]."""
+    def features(turns, scores, costs):
+        costs = np.zeros(len(turns)) if costs is None else costs
+        return np.stack([turn_features(obs.sample, *obs.normals, R[0] @ G, t[0], s, c)
+                         for G, s, c in zip(turns, scores, costs)])
+    return features
 
 
 def posed_parts(cal: NetCalibration, category: Category, obs: Observation
@@ -320,7 +342,7 @@ def posed_parts(cal: NetCalibration, category: Category, obs: Observation
     prior = mode.view_prior
     if prior is not None:
         costs = None if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
-        R = R @ prior.turn(R[0], costs)
+        R = R @ prior.turn(R[0], costs, _turn_features(R, t, obs))
     return mode, R, t
 
 
@@ -487,12 +509,28 @@ def _scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.n
     return float(ious.mean()), float(rotation_error_deg(R[list(perm)], R_gt).mean())
 
 
-def _way_name(box: bool, weight: float | None) -> str:
+def _way_name(box: bool, weight: float | None, classify: bool = False) -> str:
     """A way of correcting the object frame, for the record: "network", "faces", "views",
-    "faces, views", "views, template 200"..."""
+    "faces, views", "views, template 200", "faces, views, classifier"..."""
     words = (["faces"] if box else []) + ([] if weight is None else ["views"])
     words += [f"template {weight:g}"] if weight else []
+    words += ["classifier"] if classify else []
     return ", ".join(words) or "network"
+
+
+def _turn_classifier(candidates: list, rows: np.ndarray) -> ModeClassifier | None:
+    """The turn classifier fitted on the candidates of the scans ``rows``; each of ``candidates``
+    is a scan's (features (T, TURN_FEATURES), index of its right turn or -1), or None (one
+    candidate). None where the scans have no right and wrong candidates both."""
+    X, y = [], []
+    for i in rows:
+        if candidates[i] is not None and candidates[i][1] >= 0:
+            features, right = candidates[i]
+            X.append(features)
+            y.append(np.arange(len(features)) == right)
+    if not X or np.concatenate(y).all() or not np.concatenate(y).any():
+        return None
+    return fit_classifier(np.concatenate(X), np.concatenate(y))
 
 
 def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt: np.ndarray, fold: np.ndarray,
@@ -505,41 +543,56 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
 
     The choices are made together, since the search moves the parts that a frame correction
     leaves wrong: each way of correcting the frame (none; the box frame or not, times no view
-    prior, the nearest view, or the views and the template's fit at each of
-    :data:`TEMPLATE_WEIGHTS`) is scored with its best use of the search; the simplest within
-    :data:`FRAME_TIE_DEG` of the best is kept where it beats none by
-    :data:`MIN_FRAME_GAIN_DEG`. Under the chosen way, the
+    prior, the nearest view, the views and the template's fit at each of
+    :data:`TEMPLATE_WEIGHTS`, or the turn classifier, fitted on the other folds' candidates) is
+    scored with its best use of the search; the simplest within :data:`FRAME_TIE_DEG` of the
+    best is kept where it beats none by :data:`MIN_FRAME_GAIN_DEG`. Under the chosen way, the
     search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
     :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement where it beats both the
     network and the search alone, the labels then its own."""
     S, P = len(observations), cat.num_parts
     weights = [None] + ([0.0, *TEMPLATE_WEIGHTS] if templates is not None else [0.0])
-    ways = [(False, None)] + ([(box, w) for box in (False, True) for w in weights][1:] if frames else [])
+    ways = [(box, w, False) for box in (False, True) for w in weights]
+    ways = [ways[0]] + ((ways[1:] + ([(False, 0.0, True), (True, 0.0, True)] if templates is not None else []))
+                        if frames else [])
+    boxes = sorted({way[0] for way in ways})
+    # What predict would do under each way, each piece computed once per scan: the snapped frame
+    # per box setting, its candidate turns, their costs and features, the search per distinct pose.
+    snapped, net_labels = [{} for _ in range(S)], []
+    candidates = {box: [None] * S for box in boxes}
+    for i, obs in enumerate(observations):
+        template = None if templates is None else templates[fold[i]]
+        mode = cal.for_observation(obs)
+        net_labels.append(np.argsort(mode.net_labels)[obs.estimate.labels])
+        for box in boxes:
+            R, t = _snapped_parts(mode, obs, box)
+            turns, scores = ViewPrior(R_gt[fold != fold[i], 0]).candidates(R[0])
+            costs = features = None
+            if template is not None and len(turns) > 1:
+                costs = _turn_costs(template, cat, R, t, obs)(turns)
+                features = _turn_features(R, t, obs)(turns, scores, costs)
+                errors = rotation_error_deg(R[0] @ turns, R_gt[i, 0])
+                candidates[box][i] = features, int(np.argmin(errors)) if errors.min() < RIGHT_TURN_DEG else -1
+            snapped[i][box] = R, t, turns, scores, costs, features
+    folds = np.unique(fold)
+    classifiers = {box: {k: _turn_classifier(candidates[box], np.flatnonzero(fold != k)) for k in folds}
+                   for box in boxes}
     uses = 1 if templates is None else 3  # the network; the search; the search with the root refined
     iou, rotation = np.zeros((S, len(ways), uses)), np.zeros((S, len(ways), uses))
     for i, obs in enumerate(observations):
-        # What predict would do under each way, each piece computed once per scan: the snapped
-        # frame per box setting, its candidate turns and their costs, the search per distinct pose.
         template = None if templates is None else templates[fold[i]]
         views = R_gt[fold != fold[i], 0]
-        mode = cal.for_observation(obs)
-        labels = np.argsort(mode.net_labels)[obs.estimate.labels]
-        snapped, scored = {}, {}
-        for w, (box, weight) in enumerate(ways):
-            if box not in snapped:
-                R, t = _snapped_parts(mode, obs, box)
-                turns, scores = ViewPrior(views).candidates(R[0])
-                costs = (_turn_costs(template, cat, R, t, obs)(turns)
-                         if template is not None and len(turns) > 1 else None)
-                snapped[box] = R, t, turns, scores, costs
-            R, t, turns, scores, costs = snapped[box]
-            turn = np.eye(3) if weight is None else ViewPrior(views, weight).choose(turns, scores, costs)
+        scored = {}
+        for w, (box, weight, classify) in enumerate(ways):
+            R, t, turns, scores, costs, features = snapped[i][box]
+            prior = ViewPrior(views, weight or 0.0, classifiers[box][fold[i]] if classify else None)
+            turn = np.eye(3) if weight is None else prior.choose(turns, scores, costs, features)
             key = (box, turn.tobytes())
             if key not in scored:
                 R_w = R @ turn
                 tried = [] if template is None else [
                     fit_articulation(template, cat, R_w[0], t[0], obs.sample, refine_root=refine) for refine in (False, True)]
-                outputs = [(labels, R_w)] + [(f.labels, f.R) for f in tried]
+                outputs = [(net_labels[i], R_w)] + [(f.labels, f.R) for f in tried]
                 scored[key] = np.array([_scored(*out, labels_gt[i], R_gt[i], P) for out in outputs]).T
             iou[i, w], rotation[i, w] = scored[key]
     iou, rotation = iou.mean(axis=0), rotation.mean(axis=0)
@@ -548,11 +601,12 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     w = int(np.flatnonzero(best <= best.min() + FRAME_TIE_DEG)[0])
     if best[w] > best[0] - MIN_FRAME_GAIN_DEG:
         w = 0
-    box, weight = ways[w]
+    box, weight, classify = ways[w]
     cal.box_frame = box
     cal.frames_cross_validated = {_way_name(*way): float(v) for way, v in zip(ways, best)}
     if weight is not None:
-        cal.view_prior = ViewPrior(R_gt[:, 0].copy(), weight)
+        classifier = _turn_classifier(candidates[box], np.arange(S)) if classify else None
+        cal.view_prior = ViewPrior(R_gt[:, 0].copy(), weight, classifier)
     if templates is None:
         return
     iou, rotation = iou[w], rotation[w]

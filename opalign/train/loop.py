@@ -386,14 +386,16 @@ def second_mode_record(calibration) -> dict | None:
 
 def frames_record(calibration) -> dict | None:
     """The calibration's object frame corrections for a model's record: the box frame, the view
-    prior's template weight (None: no view prior), and the cross-validated mean part rotation
-    error (degrees) of each way tried; None where none was tried."""
+    prior's template weight (None: no view prior), whether its turn classifier chooses, and the
+    cross-validated mean part rotation error (degrees) of each way tried; None where none was
+    tried."""
     figures = None if calibration is None else calibration.frames_cross_validated
     if figures is None:
         return None
     prior = calibration.view_prior
     return {"box_frame": bool(calibration.box_frame),
             "view_prior_template_weight": None if prior is None else float(prior.template_weight),
+            "view_prior_classifier": prior is not None and prior.classifier is not None,
             "cross_validated_rotation_deg": {k: round(v, 2) for k, v in figures.items()}}
 
 

@@ -20,6 +20,8 @@ category's footprint is not square, or its moving part sits on one face, the par
 them apart: the turns within :data:`TURN_WINDOW_DEG` of the nearest are scored by their distance
 plus ``template_weight`` times the template's fit cost (:meth:`ViewPrior.turn`); the
 calibration picks the weight per category (0: the views alone) from :data:`TEMPLATE_WEIGHTS`.
+Or a turn classifier (:mod:`opalign.train.turns`), which also reads what faces the points show
+under each turn, chooses among them.
 
 This is a prior on how the scans are taken, learned from the training scans (training GT, read
 only by the calibration). :mod:`opalign.train.calibrate` keeps it only where instance-grouped
@@ -35,6 +37,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import BadInputError, ShapeError
+from .modes import ModeClassifier
+from .turns import TURN_FEATURES
 
 __all__ = ["TEMPLATE_WEIGHTS", "TURNS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "nearest_view_deg"]
 
@@ -72,11 +76,13 @@ class ViewPrior:
 
     views (K, 3, 3) float64: GT object (root part) rotations of the training scans, canonical ->
     camera. template_weight: degrees per unit of the part template's fit cost added to each
-    candidate turn's score (0: the nearest view alone chooses).
+    candidate turn's score (0: the nearest view alone chooses). classifier: the turn classifier
+    (:mod:`opalign.train.turns`) that chooses among the candidates instead, or None.
     """
 
     views: np.ndarray
     template_weight: float = 0.0
+    classifier: ModeClassifier | None = None
 
     def candidates(self, R_root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(turns (T, 3, 3), scores (T,) float64), T >= 1, best first: the turns of an object
@@ -89,25 +95,33 @@ class ViewPrior:
         order = order[distance[order] <= distance[order[0]] + TURN_WINDOW_DEG]
         return TURNS[order], distance[order]
 
-    def turn(self, R_root: np.ndarray, costs=None) -> np.ndarray:
+    def turn(self, R_root: np.ndarray, costs=None, features=None) -> np.ndarray:
         """(3, 3) float64: the turn G to apply to every part's rotation (R -> R G) of an object
         whose predicted root rotation is R_root (3, 3). ``costs(turns (T, 3, 3)) -> (T,)``: the
-        template's fit cost of each candidate turn, asked only where the weight is positive and
-        there is more than one."""
+        template's fit cost of each candidate turn; ``features(turns, scores (T,), costs (T,) or
+        None) -> (T, TURN_FEATURES)``: their :func:`opalign.train.turns.turn_features`. Each is
+        asked only where there is more than one candidate and :meth:`choose` reads it."""
         turns, scores = self.candidates(R_root)
-        asked = costs is not None and self.template_weight > 0 and len(turns) > 1
-        return self.choose(turns, scores, costs(turns) if asked else None)
+        if len(turns) == 1:
+            return turns[0]
+        classify = self.classifier is not None and features is not None
+        costs = costs(turns) if costs is not None and (self.template_weight > 0 or classify) else None
+        return self.choose(turns, scores, costs, features(turns, scores, costs) if classify else None)
 
-    def choose(self, turns: np.ndarray, scores: np.ndarray, costs=None) -> np.ndarray:
-        """(3, 3) float64: the best of :meth:`candidates`' ``turns`` (T, 3, 3) and ``scores`` (T,)
-        once the template's fit costs (T,) of those turns, where given, weigh in."""
+    def choose(self, turns: np.ndarray, scores: np.ndarray, costs=None, features=None) -> np.ndarray:
+        """(3, 3) float64: the best of :meth:`candidates`' ``turns`` (T, 3, 3) and ``scores`` (T,):
+        the classifier's most probable turn where it and their features (T, TURN_FEATURES) are
+        given, else the best score once the template's fit costs (T,), where given, weigh in."""
+        if self.classifier is not None and features is not None:
+            return turns[int(np.argmax(self.classifier.probability(features)))]
         if self.template_weight > 0 and costs is not None:
             scores = scores + self.template_weight * np.asarray(costs, dtype=np.float64)
         return turns[int(np.argmin(scores))]
 
     def to_dict(self) -> dict:
         return {"views": np.asarray(self.views, dtype=np.float64).round(6).tolist(),
-                "template_weight": float(self.template_weight)}
+                "template_weight": float(self.template_weight),
+                "classifier": None if self.classifier is None else self.classifier.to_dict()}
 
     @classmethod
     def from_dict(cls, obj: dict) -> "ViewPrior":
@@ -115,12 +129,14 @@ class ViewPrior:
         try:
             views = np.asarray(obj["views"], dtype=np.float64)
             weight = float(obj.get("template_weight", 0.0))
-        except (KeyError, TypeError, ValueError) as err:
+            classifier = obj.get("classifier")
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise BadInputError(f"not a view prior ({err})") from None
+        classifier = None if classifier is None else ModeClassifier.from_dict(classifier, TURN_FEATURES)
         if (views.ndim != 3 or views.shape[1:] != (3, 3) or len(views) == 0 or not np.isfinite(views).all()
                 or not np.allclose(np.einsum("kji,kjl->kil", views, views), np.eye(3), atol=1e-4)
                 or not np.allclose(np.linalg.det(views), 1.0, atol=1e-4)):
             raise BadInputError("the view prior's views are not rotations (K, 3, 3)")
         if not np.isfinite(weight) or weight < 0:
             raise BadInputError(f"the view prior's template weight must be >= 0, got {weight}")
-        return cls(views, weight)
+        return cls(views, weight, classifier)

@@ -293,6 +293,9 @@ def test_the_view_prior_turns_back_frames_no_camera_could_have_seen(laptop_train
     # template's fit among the plausible turns tells them.
     assert figures["network"] > 40 and figures["views"] > 10 and cal.view_prior.template_weight > 0
     assert figures[f"views, template {cal.view_prior.template_weight:g}"] < 1e-3
+    # The turn classifier is tried too, with and without the faces; being the most elaborate
+    # way, it is not kept where a simpler one is as good.
+    assert {"views, classifier", "faces, views, classifier"} <= set(figures) and cal.view_prior.classifier is None
     # Exact frames lose by being snapped onto faces from 128 points' normals.
     assert not cal.box_frame and figures["faces, views"] > 1e-3
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False, frames=False,

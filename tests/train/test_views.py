@@ -7,6 +7,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
+from opalign.train.modes import ModeClassifier
+from opalign.train.turns import TURN_FEATURES
 from opalign.train.views import TURN_MARGIN_DEG, TURN_WINDOW_DEG, TURNS, ViewPrior, nearest_view_deg
 
 
@@ -118,3 +120,54 @@ def test_the_template_weighs_in_among_the_candidates_only():
     # Weight 0: the nearest view alone, the costs never asked.
     ViewPrior(views).turn(predicted, costs)
     assert asked == [len(turns)]
+
+
+def _classifier(weights):
+    """A turn classifier whose score is the features' dot product with ``weights`` (TURN_FEATURES,)."""
+    return ModeClassifier(np.zeros(TURN_FEATURES), np.ones(TURN_FEATURES), np.asarray(weights, dtype=float), 0.0)
+
+
+def test_the_turn_classifier_chooses_among_the_candidates_and_round_trips():
+    views = _views(300, 4, yaw_deg=75.0)
+    truth = _views(1, 5, yaw_deg=10.0)[0]
+    quarter = Rotation.from_rotvec([0.0, np.pi / 2, 0.0]).as_matrix()
+    predicted = truth @ quarter.T
+    turns, _ = ViewPrior(views).candidates(predicted)
+    assert len(turns) >= 2
+    right = [np.allclose(predicted @ g, truth, atol=1e-9) for g in turns]
+    asked = []
+
+    def costs(candidates):
+        asked.append("costs")
+        return np.full(len(candidates), 0.3)
+
+    def features(candidates, scores, fit_costs):
+        asked.append("features")
+        assert len(scores) == len(candidates) and np.allclose(fit_costs, 0.3)
+        # The first feature flags the true pose; the view score and the cost come last.
+        f = np.zeros((len(candidates), TURN_FEATURES))
+        f[:, 0] = [np.allclose(predicted @ g, truth, atol=1e-9) for g in candidates]
+        f[:, -2], f[:, -1] = scores, fit_costs
+        return f
+
+    weights = np.zeros(TURN_FEATURES)
+    weights[0] = 1.0
+    prior = ViewPrior(views, classifier=_classifier(weights))
+    assert np.allclose(predicted @ prior.turn(predicted, costs, features), truth)
+    assert asked == ["costs", "features"]
+    # The classifier reads the features as given: one that prefers what the first feature is not
+    # picks a wrong turn.
+    assert not np.allclose(predicted @ ViewPrior(views, classifier=_classifier(-weights)).turn(
+        predicted, costs, features), truth)
+    # Without features the prior falls back on its template weight (0: the nearest view).
+    assert np.allclose(prior.turn(predicted), turns[0])
+    assert right.count(True) == 1
+    back = ViewPrior.from_dict(prior.to_dict())
+    np.testing.assert_allclose(back.classifier.weights, weights)
+    assert ViewPrior.from_dict(ViewPrior(views).to_dict()).classifier is None
+    bad = prior.to_dict()
+    bad["classifier"] = _classifier(weights).to_dict() | {"weights": [1.0, 2.0]}
+    with pytest.raises(BadInputError):
+        ViewPrior.from_dict(bad)
+    with pytest.raises(BadInputError):
+        ViewPrior.from_dict(prior.to_dict() | {"classifier": [1, 2]})
