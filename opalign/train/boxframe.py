@@ -64,7 +64,7 @@ def surface_normals(points: np.ndarray, k: int = NORMAL_NEIGHBOURS, num: int = N
     _, idx = cKDTree(points).query(points[rows], k + 1)
     hood = points[idx]
     hood -= hood.mean(axis=1, keepdims=True)
-    values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", hood, hood))
+    values, vectors = np.linalg.eigh(np.swapaxes(hood, 1, 2) @ hood)
     flatness = values[:, 0] / np.maximum(values.sum(axis=1), 1e-300)
     return vectors[:, :, 0], np.clip(flatness, 0.0, 1.0 / 3.0)
 

@@ -313,12 +313,19 @@ def _snapped_parts(mode: NetCalibration, obs: Observation, box_frame: bool
     return R, t
 
 
-def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np.ndarray, obs: Observation):
-    """``costs(turns (T, 3, 3)) -> (T,)``: the template's fit cost with the root posed at each
-    turn of R[0] (:meth:`opalign.train.views.ViewPrior.turn`)."""
-    # Every other point is enough to tell a turn that fits from one that does not.
-    half = obs.sample[::2]
-    return lambda turns: [fit_articulation(template, category, R[0] @ G, t[0], half).cost for G in turns]
+def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np.ndarray, obs: Observation
+                ) -> tuple[Callable, dict]:
+    """(``costs(turns (T, 3, 3)) -> (T,)``: the template's fit cost with the root posed at each
+    turn of R[0] (:meth:`opalign.train.views.ViewPrior.turn`); the fits it made, by the turn's
+    bytes, for the search from the chosen turn to reuse)."""
+    fits = {}
+
+    def costs(turns):
+        for G in turns:
+            if G.tobytes() not in fits:
+                fits[G.tobytes()] = fit_articulation(template, category, R[0] @ G, t[0], obs.sample)
+        return [fits[G.tobytes()].cost for G in turns]
+    return costs, fits
 
 
 def _turn_features(R: np.ndarray, t: np.ndarray, obs: Observation):
@@ -332,18 +339,20 @@ def _turn_features(R: np.ndarray, t: np.ndarray, obs: Observation):
 
 
 def posed_parts(cal: NetCalibration, category: Category, obs: Observation
-                ) -> tuple[NetCalibration, np.ndarray, np.ndarray]:
+                ) -> tuple[NetCalibration, np.ndarray, np.ndarray, object]:
     """(the observation's one-mode calibration (:meth:`NetCalibration.for_observation`), R (P, 3, 3),
-    t (P, 3)): canonical -> scan frame part poses, category order, the object frame snapped onto
-    the visible faces (:func:`_snapped_parts`) and turned where the calibration says so; a turn
-    of the canonical frame turns each part's."""
+    t (P, 3), the template's fit from R[0], t[0] where the turn's choice made it, else None):
+    canonical -> scan frame part poses, category order, the object frame snapped onto the
+    visible faces (:func:`_snapped_parts`) and turned where the calibration says so; a turn of
+    the canonical frame turns each part's."""
     mode = cal.for_observation(obs)
     R, t = _snapped_parts(mode, obs, mode.box_frame)
-    prior = mode.view_prior
+    prior, fits = mode.view_prior, {}
     if prior is not None:
-        costs = None if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
-        R = R @ prior.turn(R[0], costs, _turn_features(R, t, obs))
-    return mode, R, t
+        costs, fits = (None, {}) if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
+        turn = prior.turn(R[0], costs, _turn_features(R, t, obs))
+        return mode, R @ turn, t, fits.get(turn.tobytes())
+    return mode, R, t, None
 
 
 def _mode_features(first_parts: Calibration, first_labels: np.ndarray, second_parts: Calibration,
@@ -398,11 +407,11 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     labels, and its part poses and joints, where the calibration kept them. Where the category's states are never negative a negative state
     flips the direction with it (SPEC section 1: a positive state opens the part).
     """
-    cal, R, t = posed_parts(cal, category, obs)
+    cal, R, t, searched = posed_parts(cal, category, obs)
     labels = np.argsort(cal.net_labels)[obs.estimate.labels]
     template = cal.template
     used = template is not None and (template.use_labels or template.use_poses)
-    found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root) if used else None
+    found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root, searched) if used else None
     searched = found is not None and template.use_poses
     if found is not None and template.use_labels:
         labels = found.labels
@@ -568,12 +577,14 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
             R, t = _snapped_parts(mode, obs, box)
             turns, scores = ViewPrior(R_gt[fold != fold[i], 0]).candidates(R[0])
             costs = features = None
+            fits = {}
             if template is not None and len(turns) > 1:
-                costs = _turn_costs(template, cat, R, t, obs)(turns)
+                cost_of, fits = _turn_costs(template, cat, R, t, obs)
+                costs = cost_of(turns)
                 features = _turn_features(R, t, obs)(turns, scores, costs)
                 errors = rotation_error_deg(R[0] @ turns, R_gt[i, 0])
                 candidates[box][i] = features, int(np.argmin(errors)) if errors.min() < RIGHT_TURN_DEG else -1
-            snapped[i][box] = R, t, turns, scores, costs, features
+            snapped[i][box] = R, t, turns, scores, costs, features, fits
     folds = np.unique(fold)
     classifiers = {box: {k: _turn_classifier(candidates[box], np.flatnonzero(fold != k)) for k in folds}
                    for box in boxes}
@@ -584,14 +595,15 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
         views = R_gt[fold != fold[i], 0]
         scored = {}
         for w, (box, weight, classify) in enumerate(ways):
-            R, t, turns, scores, costs, features = snapped[i][box]
+            R, t, turns, scores, costs, features, fits = snapped[i][box]
             prior = ViewPrior(views, weight or 0.0, classifiers[box][fold[i]] if classify else None)
             turn = np.eye(3) if weight is None else prior.choose(turns, scores, costs, features)
             key = (box, turn.tobytes())
             if key not in scored:
                 R_w = R @ turn
+                searched = fits.get(turn.tobytes())
                 tried = [] if template is None else [
-                    fit_articulation(template, cat, R_w[0], t[0], obs.sample, refine_root=refine) for refine in (False, True)]
+                    fit_articulation(template, cat, R_w[0], t[0], obs.sample, refine, searched) for refine in (False, True)]
                 outputs = [(net_labels[i], R_w)] + [(f.labels, f.R) for f in tried]
                 scored[key] = np.array([_scored(*out, labels_gt[i], R_gt[i], P) for out in outputs]).T
             iou[i, w], rotation[i, w] = scored[key]

@@ -315,13 +315,21 @@ def _refine_root(template: PartTemplate, category: Category, R_root: np.ndarray,
 
 
 def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndarray, t_root: np.ndarray,
-                     points: np.ndarray, refine_root: bool = False) -> Articulation:
+                     points: np.ndarray, refine_root: bool = False, searched: Articulation | None = None
+                     ) -> Articulation:
     """The search of the module docstring: points (n, 3) scan frame, metres; R_root (3, 3),
     t_root (3,): the root part's pose (canonical -> scan). Every joint's parent must come before
     its child in the category's joint order, the root being part 0. ``refine_root``: then
     ROOT_ROUNDS times, move the root by ICP of the posed template (:func:`_refine_root`) and
-    search again from there."""
-    M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)
+    search again from there. ``searched``: what this call without ``refine_root`` returned for
+    the same template, pose and points, whose search is then not run again."""
+    if searched is not None and not refine_root:
+        return searched
+    if searched is None:
+        M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)
+    else:
+        # The parts' motions into the root's frame, read back off their scan frame poses.
+        M_R, M_t = R_root.T @ searched.R, (searched.t - t_root) @ R_root
     for _ in range(ROOT_ROUNDS if refine_root else 0):
         R_root, t_root = _refine_root(template, category, R_root, t_root, points, M_R, M_t)
         M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)

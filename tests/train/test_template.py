@@ -187,3 +187,9 @@ def test_root_refinement_brings_a_turned_root_back(turn_deg):
     assert np.linalg.norm(refined.t[0] - t) < np.linalg.norm(t_off - t)
     assert refined.states[0] == pytest.approx(state, abs=np.radians(3.0))
     assert np.mean(refined.labels == labels) > np.mean(plain.labels == labels) - 1e-9
+    # The plain search's result, handed back, is the refinement's start: the same refined fit.
+    again = fit_articulation(WASHER, cat, R_off, t_off, x, refine_root=True, searched=plain)
+    for a, b in ((again.R, refined.R), (again.t, refined.t), (again.states, refined.states)):
+        np.testing.assert_allclose(a, b, atol=1e-9)
+    assert np.array_equal(again.labels, refined.labels) and again.cost == pytest.approx(refined.cost)
+    assert fit_articulation(WASHER, cat, R_off, t_off, x, searched=plain) is plain
