@@ -347,12 +347,12 @@ def posed_parts(cal: NetCalibration, category: Category, obs: Observation
     the canonical frame turns each part's."""
     mode = cal.for_observation(obs)
     R, t = _snapped_parts(mode, obs, mode.box_frame)
-    prior, fits = mode.view_prior, {}
-    if prior is not None:
-        costs, fits = (None, {}) if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
-        turn = prior.turn(R[0], costs, _turn_features(R, t, obs))
-        return mode, R @ turn, t, fits.get(turn.tobytes())
-    return mode, R, t, None
+    prior = mode.view_prior
+    if prior is None:
+        return mode, R, t, None
+    costs, fits = (None, {}) if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
+    turn = prior.turn(R[0], costs, _turn_features(R, t, obs))
+    return mode, R @ turn, t, fits.get(turn.tobytes())
 
 
 def _mode_features(first_parts: Calibration, first_labels: np.ndarray, second_parts: Calibration,
@@ -561,9 +561,11 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     network and the search alone, the labels then its own."""
     S, P = len(observations), cat.num_parts
     weights = [None] + ([0.0, *TEMPLATE_WEIGHTS] if templates is not None else [0.0])
-    ways = [(box, w, False) for box in (False, True) for w in weights]
-    ways = [ways[0]] + ((ways[1:] + ([(False, 0.0, True), (True, 0.0, True)] if templates is not None else []))
-                        if frames else [])
+    # (box frame, template weight or None: no view prior, turn classifier), simple to elaborate.
+    ways = [(False, None, False)]
+    if frames:
+        ways += [(box, w, False) for box in (False, True) for w in weights][1:]
+        ways += [(box, 0.0, True) for box in (False, True)] if templates is not None else []
     boxes = sorted({way[0] for way in ways})
     # What predict would do under each way, each piece computed once per scan: the snapped frame
     # per box setting, its candidate turns, their costs and features, the search per distinct pose.
