@@ -438,7 +438,8 @@ TRAINING = [
     that tells it; with a dozen training scans there are too few for one. Last, it pools the
     training scans' parts at rest into a part template and tries, cross-validated by object
     instance, the object frame's corrections (snapping it onto the faces it sees, turning it by
-    the training views) and the articulation search: `predict` takes the corrections, the
+    the training views, choosing among the plausible turns by the template's fit or by a turn
+    classifier that reads what the points show) and the articulation search: `predict` takes the corrections, the
     search's labels, its moving-part poses and its refinement of the root pose only where each
     helped. `predict` applies exactly this.
     """),
@@ -462,8 +463,9 @@ TRAINING = [
     if frames is not None:
         prior = calibration.view_prior
         print(f"object frame: snapped onto faces {calibration.box_frame}, turned by the views "
-              f"{prior is not None}; cross-validated rotation error {frames['network']:.0f} deg as the network "
-              f"has it, {min(frames.values()):.0f} at best")
+              f"{prior is not None}, by the turn classifier {prior is not None and prior.classifier is not None}; "
+              f"cross-validated rotation error {frames['network']:.0f} deg as the network has it, "
+              f"{min(frames.values()):.0f} at best")
     template = calibration.template
     if template is None:
         print("part template: none (too few object instances to cross-validate on)")

@@ -244,7 +244,11 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
         lines += [f"## Ablation (the paper's Table 4) on {args.ablation}", "",
                   f"Each row trains {args.ablation_iterations} steps with the shipped {args.ablation} "
                   "model's settings, the named regulariser switched off, the same seed and data; the "
-                  "full row is the same recipe with nothing switched off. Scored on the test split above.",
+                  "full row is the same recipe with nothing switched off (the shipped model). Scored on "
+                  "the test split above. A run repeats exactly only with the same threads on the same "
+                  "machine: L_regW stays at zero through these runs (no part's share falls to its "
+                  "floor), so its row is the full recipe trained again, and its difference from the full "
+                  "row is what two runs of one recipe differ by.",
                   "", format_summary(ablation), ""]
     lines += ["## Commands", "", "```", *commands, "```", ""]
     target = ROOT / "docs" / "results.md"
