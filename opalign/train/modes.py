@@ -67,7 +67,9 @@ def part_geometry(points: np.ndarray, labels: np.ndarray, R: np.ndarray, t: np.n
 
 @dataclass
 class ModeClassifier:
-    """A logistic regression on standardised features: P(second mode) = sigmoid(w . (f - mean) / scale + b).
+    """A logistic regression on standardised features: P(yes) = sigmoid(w . (f - mean) / scale + b);
+    here, yes is the second mode; in the view prior's turn classifier (:mod:`opalign.train.turns`),
+    the right turn.
 
     mean, scale, weights (F,) float64 (scale > 0); bias float.
     """
@@ -78,7 +80,7 @@ class ModeClassifier:
     bias: float
 
     def probability(self, features: np.ndarray) -> np.ndarray:
-        """(...,) float64 probability of the second mode for features (..., F)."""
+        """(...,) float64 probability of yes for features (..., F)."""
         f = np.asarray(features, dtype=np.float64)
         if f.shape[-1:] != self.mean.shape:
             raise ShapeError("features", f"(..., {self.mean.shape[0]})", f.shape)

@@ -323,14 +323,15 @@ def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndar
     ROOT_ROUNDS times, move the root by ICP of the posed template (:func:`_refine_root`) and
     search again from there. ``searched``: what this call without ``refine_root`` returned for
     the same template, pose and points, whose search is then not run again."""
-    if searched is not None and not refine_root:
+    rounds = ROOT_ROUNDS if refine_root else 0
+    if searched is not None and rounds == 0:
         return searched
     if searched is None:
         M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)
     else:
         # The parts' motions into the root's frame, read back off their scan frame poses.
         M_R, M_t = R_root.T @ searched.R, (searched.t - t_root) @ R_root
-    for _ in range(ROOT_ROUNDS if refine_root else 0):
+    for _ in range(rounds):
         R_root, t_root = _refine_root(template, category, R_root, t_root, points, M_R, M_t)
         M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)
     J = category.num_joints

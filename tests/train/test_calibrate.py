@@ -15,7 +15,8 @@ from scipy.spatial.transform import Rotation
 from opalign.categories import get_category
 from opalign.data.normalise import Normalisation, sample_indices
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
-from opalign.train.calibrate import FROM_PARTS, NetCalibration, assemble, calibrate_net, observe
+from opalign.train.calibrate import FROM_PARTS, NetCalibration, _turn_classifier, assemble, calibrate_net, observe
+from opalign.train.turns import TURN_FEATURES
 from opalign.train.config import TrainConfig
 from opalign.train.data import reduce_scan
 
@@ -312,3 +313,24 @@ def test_the_view_prior_turns_back_frames_no_camera_could_have_seen(laptop_train
 def test_an_exact_frame_keeps_no_view_prior(laptop_train_30):
     net, train, _, _ = taught_stand_in(laptop_train_30, 19)
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).view_prior is None
+
+
+def test_the_turn_classifier_learns_the_right_candidates_of_the_scans_it_is_given():
+    rng = np.random.default_rng(3)
+
+    def scan(right, count):
+        # The right candidate's first feature is high; the others' are noise around zero.
+        features = rng.normal(0.0, 0.3, (count, TURN_FEATURES))
+        features[right, 0] += 2.0
+        return features, right
+
+    candidates = [scan(int(rng.integers(0, 3)), 3) for _ in range(40)]
+    candidates[5] = None  # one candidate only: nothing to learn from
+    candidates[6] = (candidates[6][0], -1)  # no candidate near its GT: left out
+    classifier = _turn_classifier(candidates, np.arange(40))
+    held_out = [scan(int(rng.integers(0, 3)), 3) for _ in range(30)]
+    picked = [int(np.argmax(classifier.probability(f))) == right for f, right in held_out]
+    assert np.mean(picked) >= 0.9
+    # Scans whose candidates are all right (or all left out) teach nothing.
+    assert _turn_classifier(candidates, np.array([5, 6])) is None
+    assert _turn_classifier([(np.zeros((1, TURN_FEATURES)), 0)], np.array([0])) is None
