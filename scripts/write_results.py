@@ -173,13 +173,16 @@ def _shipped_records(key: str):
 
 def template_table() -> list[str]:
     """What predict takes of each shipped model's articulation search, from its record."""
-    lines = ["| category | search labels | search poses | root refined | IoU %, network / search / refined root "
-             "| rotation deg, network / search / refined root |", "|---|---|---|---|---|---|"]
+    lines = ["| category | template labels | search poses | root refined | label margin | IoU %, network / search / "
+             "refined root / template on the network's parts | rotation deg, network / search / refined root "
+             "| rotation deg of the parts output, under the network's / the template's labels |",
+             "|---|---|---|---|---|---|---|---|"]
     for category, t in _shipped_records("calibration_template"):
         iou = " / ".join(f"{100 * v:.1f}" for v in t.get("cross_validated_iou", []))
         rot = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_rotation_deg", []))
+        by_labels = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_labels_rotation_deg", []))
         flags = " | ".join("yes" if t.get(k) else "no" for k in ("use_labels", "use_poses", "use_root"))
-        lines.append(f"| {category} | {flags} | {iou} | {rot} |")
+        lines.append(f"| {category} | {flags} | {t.get('label_bias', 0.0):g} | {iou} | {rot} | {by_labels} |")
     return lines
 
 
@@ -233,11 +236,17 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "## The calibration's articulation search", "",
                   "Each opalign model's calibration tries the articulation search on its own training "
                   "scans, five-fold and grouped by object instance (docs/concepts.md), and predict takes "
-                  "its labels where the mean part IoU rises by at least 1 point, its moving-part poses "
-                  "and joint states where the mean part rotation error drops by at least 0.5 degrees, and "
-                  "its refinement of the root part's pose where that beats both by 0.5 degrees, under "
-                  "the frame corrections above, scored as the evaluation scores (under each scan's "
-                  "best-IoU part correspondence). "
+                  "its moving-part poses and joint states where the mean part rotation error drops by at "
+                  "least 0.5 degrees, its refinement of the root part's pose where that beats both by "
+                  "0.5 degrees, and the labels of its part template posed at the parts predict outputs "
+                  "(the search's, or the network's) where the mean part IoU rises by at least 1 point, "
+                  "or falls by less and the rotation error drops by 0.5 degrees (the labels choose the "
+                  "part correspondence the poses are scored under), "
+                  "under the frame corrections above, scored as the evaluation scores (under each scan's "
+                  "best-IoU part correspondence). A point takes a moving part's label where it lies "
+                  "nearer to it than to the root part by the label margin (in tau^2 of squared "
+                  "distance), the margin with the best mean IoU on the training scans; the template's "
+                  "IoU figures are at their margin, cross-validated. "
                   "The figures are those cross-validated means (training scans, not the test split).", "",
                   *template_table(), ""]
     if ablation:

@@ -48,6 +48,7 @@ from .data import (
     step_batch,
     template_cloud,
 )
+from .template import CROSS_VALIDATED
 
 Progress = Callable[[str, int, int, dict], None]
 
@@ -400,16 +401,16 @@ def frames_record(calibration) -> dict | None:
 
 
 def template_record(calibration) -> dict | None:
-    """The calibration's part template for a model's record: what predict takes of the search
-    and the cross-validated figures behind it ([network, search, search with the root refined]
-    mean part IoU and rotation error, degrees); None without one."""
+    """The calibration's part template for a model's record: what predict takes of the search,
+    the margin of its labels, and the cross-validated figures behind them ([network, search,
+    search with the root refined] mean part IoU and rotation error, degrees); None without one."""
     template = None if calibration is None else calibration.template
     if template is None:
         return None
     figures = template.cross_validated or {}
     return {"use_labels": template.use_labels, "use_poses": template.use_poses, "use_root": template.use_root,
-            **{f"cross_validated_{k}": [round(v, 3) for v in figures[k]] for k in ("iou", "rotation_deg")
-               if k in figures}}
+            "label_bias": template.label_bias,
+            **{f"cross_validated_{k}": [round(v, 3) for v in figures[k]] for k in CROSS_VALIDATED if k in figures}}
 
 
 __all__ = ["PREDICT_SEED", "TrainResult", "calibration_records", "frames_record", "load_training_set", "run_record", "second_mode_record", "train",

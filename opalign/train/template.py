@@ -10,7 +10,10 @@ reader, builds it), is moved through a grid of states about each hinge hypothesi
 state whose moved template explains the observed points best (a truncated chamfer cost,
 :mod:`opalign.kernels.grid`) wins; a finer grid around it follows, and with several joints each is
 searched twice in turn, so that two moving parts settle together. Each observed point then takes the
-label of the part that explains it best.
+label of the part that explains it best, a moving part only where it is nearer by a calibrated
+margin (:func:`part_labels`): a template pooled over instances blurs each moving part into the
+space that other instances' root parts fill, so that most of a scan's points lie within a
+fraction of tau of two parts.
 
 Units: metres (scans are metric, SPEC section 1); canonical frame, rest state. Column vectors,
 x = R q + t.
@@ -42,6 +45,8 @@ SEARCH_POINTS = 512
 #: per round, and the width of the ICP's weights as a multiple of tau. A second round changed
 #: the cross-validated rotation errors of the shipped models by 0.5 degrees at most.
 ROOT_ROUNDS, ROOT_STEPS, ROOT_WIDTH = 1, 5, 1.5
+#: The calibration's figures a template keeps (:class:`PartTemplate`'s cross_validated).
+CROSS_VALIDATED = ("iou", "rotation_deg", "labels_rotation_deg")
 #: Share of the states' range added on each side of the training scans' range.
 STATE_PAD = 0.1
 #: Two hinge clusters are two hypotheses when each holds this share of the training scans and
@@ -66,9 +71,14 @@ class PartTemplate:
     float64: the range of states searched (radians or metres, signed like the axes).
     use_labels, use_poses, use_root: whether predict takes the search's labels, its child poses
     and joint states, and its refined root pose with them (the calibration keeps each only where
-    cross-validation says it helps). cross_validated: the calibration's figures behind those
-    choices, {"iou": [network, search, search with the root refined], "rotation_deg": [...]}
-    (mean part IoU and rotation error), or None.
+    cross-validation says it helps; without the child poses, the labels are those of the
+    template posed at the parts predict outputs, :func:`posed_sqdist`). cross_validated: the
+    calibration's figures behind those choices, {"iou": [network, search, search with the root
+    refined, template posed at the network's parts], "rotation_deg": [network, search, search
+    with the root refined], "labels_rotation_deg": [the parts output under the network's
+    labels, under the template's]} (mean part IoU and rotation error, the latter under the part
+    correspondence the labels give), or None. label_bias: the margin of :func:`part_labels`
+    (in tau^2 of squared distance; positive favours the root part).
     """
 
     parts: list
@@ -79,6 +89,7 @@ class PartTemplate:
     use_poses: bool = True
     use_root: bool = False
     cross_validated: dict | None = None
+    label_bias: float = 0.0
     _setup: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -106,7 +117,7 @@ class PartTemplate:
                 "states": np.asarray(self.states).tolist(),
                 "use_labels": bool(self.use_labels), "use_poses": bool(self.use_poses),
                 "use_root": bool(self.use_root),
-                "cross_validated": self.cross_validated}
+                "cross_validated": self.cross_validated, "label_bias": float(self.label_bias)}
 
     @classmethod
     def from_dict(cls, obj: dict, category: Category) -> "PartTemplate":
@@ -119,18 +130,21 @@ class PartTemplate:
             states = np.asarray(obj["states"], dtype=np.float64)
             flags = bool(obj["use_labels"]), bool(obj["use_poses"]), bool(obj.get("use_root", False))
             figures = obj.get("cross_validated")
-            figures = None if figures is None else {k: [float(v) for v in figures[k]] for k in ("iou", "rotation_deg")}
+            figures = None if figures is None else {k: [float(v) for v in figures[k]] for k in CROSS_VALIDATED
+                                                     if k in figures}
+            # Templates calibrated before the margin existed took the nearest part outright.
+            label_bias = float(obj.get("label_bias", 0.0))
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a part template ({err})") from None
         arrays = parts + axes + pivots + [states]
         if (len(parts) != P or len(axes) != J or len(pivots) != J or states.shape != (J, 2)
                 or any(len(p) == 0 for p in parts) or any(len(a) == 0 or a.shape != c.shape
                                                           for a, c in zip(axes, pivots))
-                or not all(np.isfinite(a).all() for a in arrays)
+                or not all(np.isfinite(a).all() for a in arrays) or not np.isfinite(label_bias)
                 or not all(np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6) for a in axes)):
             raise BadInputError(f"the part template does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
-        return cls(parts, axes, pivots, states, *flags, figures)
+        return cls(parts, axes, pivots, states, *flags, figures, label_bias)
 
 
 def _thin(points: np.ndarray, cell: float, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -216,8 +230,9 @@ def _inverse(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class Articulation:
     """What the search found, scan frame. R (P, 3, 3), t (P, 3): part poses (the root's as
     given, or as refined); pivots, directions (J, 3), states (J,): the joints, direction signed
-    like the template's axis; labels (n,) int64: the part explaining each observed point best;
-    cost: how badly the posed template explains the observed points, the mean over them of
+    like the template's axis; sqdist (P, n) float32: each observed point's squared distance to
+    each posed part (the grid's answers); labels (n,) int64: :func:`part_labels` of them with the
+    template's margin; cost: how badly the posed template explains the observed points, the mean over them of
     1 - exp(-d^2 / tau^2), d the distance to the nearest posed part (0 all explained, 1 none)."""
 
     R: np.ndarray
@@ -225,8 +240,28 @@ class Articulation:
     pivots: np.ndarray
     directions: np.ndarray
     states: np.ndarray
+    sqdist: np.ndarray
     labels: np.ndarray
     cost: float
+
+
+def part_labels(sqdist: np.ndarray, tau: float, bias: float) -> np.ndarray:
+    """(n,) int64: for each observed point, the part p minimising sqdist[p] / tau^2, plus
+    ``bias`` for every part but the root (part 0); ties go to the lower part. sqdist (P, n)
+    squared distances to the posed parts, tau > 0 the search's length scale."""
+    scaled = np.asarray(sqdist, dtype=np.float64) / tau ** 2
+    scaled[1:] += bias
+    return np.argmin(scaled, axis=0).astype(np.int64)
+
+
+def posed_sqdist(template: PartTemplate, category: Category, R: np.ndarray, t: np.ndarray, points: np.ndarray
+                 ) -> np.ndarray:
+    """(P, n) float32: each observed point's (n, 3) squared distance to each template part posed
+    at R[p] (3, 3), t[p] (3,) (canonical -> scan frame; the grid's answers), for
+    :func:`part_labels` of parts posed otherwise than by the search."""
+    grids = template.search_setup(category)[0]
+    x = np.asarray(points, dtype=np.float64)
+    return np.stack([grid.query(((x - t[p]) @ R[p]).astype(np.float32))[1] for p, grid in enumerate(grids)])
 
 
 def _search_rows(n: int) -> np.ndarray:
@@ -342,8 +377,9 @@ def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndar
         states[k] = state
     tau = template.search_setup(category)[1]
     cost = float(np.mean(-np.expm1(-sqd.min(axis=0).astype(np.float64) / tau ** 2)))
-    return Articulation(R_root @ M_R, M_t @ R_root.T + t_root, pivots, directions, states,
-                        np.argmin(sqd, axis=0).astype(np.int64), cost)
+    return Articulation(R_root @ M_R, M_t @ R_root.T + t_root, pivots, directions, states, sqd,
+                        part_labels(sqd, tau, template.label_bias), cost)
 
 
-__all__ = ["Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid"]
+__all__ = ["Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid", "part_labels",
+           "posed_sqdist"]

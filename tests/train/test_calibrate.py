@@ -15,7 +15,8 @@ from scipy.spatial.transform import Rotation
 from opalign.categories import get_category
 from opalign.data.normalise import Normalisation, sample_indices
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
-from opalign.train.calibrate import FROM_PARTS, NetCalibration, _turn_classifier, assemble, calibrate_net, observe
+from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, NetCalibration, _fit_label_bias, _turn_classifier,
+                                     assemble, calibrate_net, observe)
 from opalign.train.turns import TURN_FEATURES
 from opalign.train.config import TrainConfig
 from opalign.train.data import reduce_scan
@@ -248,6 +249,8 @@ def test_the_search_takes_over_where_the_part_level_sees_no_lid(laptop_train_30,
     assert cal.template is not None and cal.template.use_labels and cal.template.use_poses
     iou, rotation = cal.template.cross_validated["iou"], cal.template.cross_validated["rotation_deg"]
     assert iou[1] > iou[0] + 0.2 and rotation[1] < rotation[0] - 10
+    assert cal.template.label_bias in LABEL_BIASES and len(iou) == 4
+    assert len(cal.template.cross_validated["labels_rotation_deg"]) == 2
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).template is None
     back = NetCalibration.from_dict(cal.to_dict(), cat)
     # Unseen instances, 128 points, a template pooled from 30 scans of other laptops whose hinges
@@ -334,3 +337,24 @@ def test_the_turn_classifier_learns_the_right_candidates_of_the_scans_it_is_give
     # Scans whose candidates are all right (or all left out) teach nothing.
     assert _turn_classifier(candidates, np.array([5, 6])) is None
     assert _turn_classifier([(np.zeros((1, TURN_FEATURES)), 0)], np.array([0])) is None
+
+
+def test_the_label_margin_is_the_one_the_scans_were_labelled_by():
+    # Each scan's points belong to the moving part where they are nearer it by 0.05 tau^2, as
+    # in a template whose moving part is blurred over the root: that margin must come back, with
+    # a perfect held-out IoU; a scan labelled by another margin in one fold costs only its fold.
+    rng = np.random.default_rng(5)
+    taus = rng.uniform(0.01, 0.1, 30)
+    sqdists, labels_gt = [], []
+    for tau in taus:
+        sqdist = (rng.uniform(0.0, 0.3, (3, 200)) * tau ** 2).astype(np.float32)
+        scaled = sqdist / tau ** 2
+        scaled[1:] += 0.05
+        sqdists.append(sqdist)
+        labels_gt.append(np.argmin(scaled, axis=0))
+    fold = np.arange(30) % 5
+    bias, held_out = _fit_label_bias(sqdists, taus, labels_gt, fold, 3)
+    assert bias == 0.05 and held_out == pytest.approx(1.0)
+    labels_gt[0] = np.argmin(sqdists[0] / taus[0] ** 2, axis=0)  # margin 0 on one scan
+    bias, held_out = _fit_label_bias(sqdists, taus, labels_gt, fold, 3)
+    assert bias == 0.05 and 0.95 < held_out < 1.0

@@ -5,15 +5,19 @@ basket's body and two handles) are posed by a root pose and joint states; the se
 root pose, must find the states, the hinge and the segmentation back.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from opalign.categories import get_category
 from opalign.errors import BadInputError
-from opalign.train.template import COARSE_STATES, PartTemplate, build_template, fit_articulation
+from opalign.train.template import (COARSE_STATES, PartTemplate, build_template, fit_articulation, part_labels,
+                                    posed_sqdist)
 
 
 def _box_surface(lo, hi, n, rng):
@@ -137,13 +141,16 @@ def test_search_settles_two_moving_parts_together():
 def test_template_round_trip_and_refusals():
     cat = get_category("washer")
     template = PartTemplate(WASHER.parts, WASHER.axes, WASHER.pivots, WASHER.states, True, False, True,
-                            {"iou": [0.4, 0.7, 0.72], "rotation_deg": [40.0, 41.0, 39.0]})
+                            {"iou": [0.4, 0.7, 0.72, 0.6], "rotation_deg": [40.0, 41.0, 39.0],
+                             "labels_rotation_deg": [39.0, 38.0]}, 0.05)
     back = PartTemplate.from_dict(template.to_dict(), cat)
-    assert (back.use_labels, back.use_poses, back.use_root, back.cross_validated) == (
-        True, False, True, template.cross_validated)
-    # A template saved before the root refinement existed has no "use_root": it is off.
-    older = {k: v for k, v in template.to_dict().items() if k != "use_root"}
+    assert (back.use_labels, back.use_poses, back.use_root, back.cross_validated, back.label_bias) == (
+        True, False, True, template.cross_validated, 0.05)
+    # A template saved before the root refinement (the label margin) existed has no "use_root"
+    # ("label_bias"): it is off (zero).
+    older = {k: v for k, v in template.to_dict().items() if k not in ("use_root", "label_bias")}
     assert PartTemplate.from_dict(older, cat).use_root is False
+    assert PartTemplate.from_dict(older, cat).label_bias == 0.0
     for a, b in zip(back.parts + back.axes + back.pivots, WASHER.parts + WASHER.axes + WASHER.pivots):
         np.testing.assert_allclose(a, b, atol=1e-5)
     np.testing.assert_array_equal(back.states, WASHER.states)
@@ -156,7 +163,7 @@ def test_template_round_trip_and_refusals():
     with pytest.raises(BadInputError, match="does not fit category 'basket'"):
         PartTemplate.from_dict(good, get_category("basket"))
     for broken in ({**good, "axes": [[[0.0, 2.0, 0.0], [0.0, 1.0, 0.0]]]},
-                   {**good, "states": [[0.0, float("nan")]]},
+                   {**good, "states": [[0.0, float("nan")]]}, {**good, "label_bias": float("inf")},
                    {**good, "parts": [good["parts"][0], []]}):
         with pytest.raises(BadInputError, match="does not fit"):
             PartTemplate.from_dict(broken, cat)
@@ -193,3 +200,50 @@ def test_root_refinement_brings_a_turned_root_back(turn_deg):
         np.testing.assert_allclose(a, b, atol=1e-9)
     assert np.array_equal(again.labels, refined.labels) and again.cost == pytest.approx(refined.cost)
     assert fit_articulation(WASHER, cat, R_off, t_off, x, searched=plain) is plain
+
+
+def _labels_by_loop(sqdist, tau, bias):
+    """The obvious reference of part_labels: per point, the first part of least biased cost."""
+    labels = []
+    for i in range(sqdist.shape[1]):
+        costs = [sqdist[p, i] / tau ** 2 + (bias if p > 0 else 0.0) for p in range(sqdist.shape[0])]
+        labels.append(min(range(len(costs)), key=lambda p: (costs[p], p)))
+    return np.array(labels)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(2, 3), st.floats(-0.5, 0.5), st.booleans())
+def test_part_labels_match_a_loop_over_the_points(seed, P, bias, tied):
+    rng = np.random.default_rng(seed)
+    tau = rng.uniform(0.01, 0.2)
+    sqdist = (rng.uniform(0.0, 2.0, size=(P, 50)) * tau ** 2).astype(np.float32)
+    if tied:  # adversarial: distances on a coarse lattice, so that many points tie
+        sqdist = (np.round(sqdist / tau ** 2 * 4) / 4 * tau ** 2).astype(np.float32)
+    labels = part_labels(sqdist, tau, bias)
+    assert labels.dtype == np.int64
+    np.testing.assert_array_equal(labels, _labels_by_loop(sqdist.astype(np.float64), tau, bias))
+
+
+def test_the_label_margin_moves_points_between_the_root_and_the_moving_parts():
+    cat = get_category("washer")
+    rng = np.random.default_rng(21)
+    x, _ = _observe([WASHER_BODY, _rotate(WASHER_DOOR, Y, HINGES["left"], -0.6)], np.eye(3), np.zeros(3), rng)
+    plain = fit_articulation(WASHER, cat, np.eye(3), np.zeros(3), x)
+    tau = WASHER.search_setup(cat)[1]
+    np.testing.assert_array_equal(plain.labels, part_labels(plain.sqdist, tau, 0.0))
+    assert plain.sqdist.shape == (2, len(x))
+    # The parts posed where the search put them give its distances back; each within the grid's
+    # bound of the exact nearest template point's (kernels/grid.py).
+    posed = posed_sqdist(WASHER, cat, plain.R, plain.t, x)
+    np.testing.assert_allclose(posed, plain.sqdist, rtol=1e-4, atol=1e-9)
+    for p, part in enumerate(WASHER.parts):
+        exact = cKDTree((part @ plain.R[p].T + plain.t[p]).astype(np.float64)).query(x)[0]
+        cell = WASHER.search_setup(cat)[0][p].cell
+        assert np.all(np.sqrt(posed[p]) >= exact - 1e-5) and np.all(np.sqrt(posed[p]) <= exact + 2 * np.sqrt(3) * cell + 1e-5)
+    counts = []
+    for bias in (-1e6, -0.1, 0.0, 0.1, 1e6):
+        found = fit_articulation(dataclasses.replace(WASHER, label_bias=bias), cat, np.eye(3), np.zeros(3), x)
+        np.testing.assert_array_equal(found.states, plain.states)  # the margin moves labels only
+        counts.append(int((found.labels == 1).sum()))
+    assert counts == sorted(counts, reverse=True) and counts[0] == len(x) and counts[-1] == 0
+    assert 0 < counts[3] and counts[1] < len(x)  # small margins move only the points near both parts
