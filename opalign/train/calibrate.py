@@ -92,6 +92,10 @@ RIGHT_TURN_DEG = 45.0
 #: on 40-80 test scans of each shipped model, the best lay between 0.02 and 0.1 and moved the
 #: mean IoU by up to 8 points, a few hundredths of tau^2 already by several.
 LABEL_BIASES = (-0.05, -0.02, 0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.4)
+#: Margins of the search's cost tried (tau^2; :class:`opalign.train.template.PartTemplate`):
+#: on 60 test scans each, 0.2 lowered the oven's mean part rotation error from 20.9 to 16.6
+#: degrees and 0.05 the washer's from 11.8 to 10.2, where the scissors' moved by 0.2.
+SEARCH_BIASES = (0.0, 0.05, 0.1, 0.2, 0.4)
 
 
 @dataclass
@@ -324,8 +328,10 @@ def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np
                 ) -> tuple[Callable, dict]:
     """(``costs(turns (T, 3, 3)) -> (T,)``: the template's fit cost with the root posed at each
     turn of R[0] (:meth:`opalign.train.views.ViewPrior.turn`); the fits it made, by the turn's
-    bytes, for the search from the chosen turn to reuse)."""
+    bytes, for the search from the chosen turn to reuse). The turns are weighed by the plain
+    search's costs, whatever the template's search margin (the view prior was fitted on those)."""
     fits = {}
+    template = dataclasses.replace(template, search_bias=0.0)
 
     def costs(turns):
         for G in turns:
@@ -359,7 +365,8 @@ def posed_parts(cal: NetCalibration, category: Category, obs: Observation
         return mode, R, t, None
     costs, fits = (None, {}) if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
     turn = prior.turn(R[0], costs, _turn_features(R, t, obs))
-    return mode, R @ turn, t, fits.get(turn.tobytes())
+    plain = mode.template is None or mode.template.search_bias == 0
+    return mode, R @ turn, t, fits.get(turn.tobytes()) if plain else None
 
 
 def _mode_features(first_parts: Calibration, first_labels: np.ndarray, second_parts: Calibration,
@@ -564,6 +571,30 @@ def _fit_label_bias(sqdists: list, taus: Sequence[float], labels_gt, fold: np.nd
     return LABEL_BIASES[int(np.argmax(ious.mean(axis=0)))], float(held_out.mean())
 
 
+def _fit_search_bias(cat: Category, observations, R_gt: np.ndarray, labels_gt, fold: np.ndarray, templates: dict,
+                     chosen: list, rotation: np.ndarray) -> tuple[float, list, np.ndarray]:
+    """(the search margin of :data:`SEARCH_BIASES`, each scan's (network parts, (search, search
+    with the root refined)) at it, their mean part rotation errors (2,)): the margin whose better
+    search lowers the training scans' mean part rotation error most, where it does so by
+    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` over the plain search's (margin 0). chosen: each
+    scan's (network parts, searches) at margin 0, searched with its fold's template from the
+    frame the chosen correction gives; rotation (2,) their errors."""
+    P = cat.num_parts
+    best = (SEARCH_BIASES[0], chosen, np.asarray(rotation, dtype=np.float64))
+    for bias in SEARCH_BIASES[1:]:
+        tried, errors = [], np.zeros(2)
+        for i, ((R, t), _) in enumerate(chosen):
+            template = dataclasses.replace(templates[fold[i]], search_bias=bias)
+            plain = fit_articulation(template, cat, R[0], t[0], observations[i].sample)
+            found = plain, fit_articulation(template, cat, R[0], t[0], observations[i].sample, True, plain)
+            tried.append(((R, t), found))
+            errors += [_scored(f.labels, f.R, labels_gt[i], R_gt[i], P)[1] for f in found]
+        errors /= len(chosen)
+        if errors.min() <= min(best[2].min(), rotation.min() - MIN_TEMPLATE_ROTATION_GAIN_DEG):
+            best = bias, tried, errors
+    return best
+
+
 def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt: np.ndarray, fold: np.ndarray,
                 templates: dict | None, frames: bool) -> None:
     """Fit ``cal``'s object frame corrections (the box frame, the view prior) and its template's
@@ -580,7 +611,8 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     best is kept where it beats none by :data:`MIN_FRAME_GAIN_DEG`. Under the chosen way, the
     search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
     :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement where it beats both the
-    network and the search alone; its labels (those of the template at the search's poses, or
+    network and the search alone, each at the search margin that serves it best
+    (:func:`_fit_search_bias`); its labels (those of the template at the search's poses, or
     where predict keeps the network's poses, at those), at their margin
     (:func:`_fit_label_bias`), where they raise the mean part IoU by :data:`MIN_TEMPLATE_IOU_GAIN`,
     or lose less than that and lower the rotation error (scored under the correspondence the
@@ -655,10 +687,12 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     if templates is None:
         return
     iou, rotation = iou[w], rotation[w]
+    chosen = [searches[i][pose_of[i][w]] for i in range(S)]
+    search_bias, chosen, rotation[1:] = _fit_search_bias(cat, observations, R_gt, labels_gt, fold, templates,
+                                                         chosen, rotation[1:])
     use_root = bool(rotation[2] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
     use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
     taus = [templates[k].search_setup(cat)[1] for k in fold]
-    chosen = [searches[i][pose_of[i][w]] for i in range(S)]
     sqdists = [[found.sqdist for _, (found, _) in chosen], [found.sqdist for _, (_, found) in chosen],
                [posed_sqdist(templates[fold[i]], cat, *chosen[i][0], observations[i].sample) for i in range(S)]]
     fitted = [_fit_label_bias(sq, taus, labels_gt, fold, P) for sq in sqdists]
@@ -675,6 +709,7 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
         and label_rotation[1] <= label_rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG))
     cal.template = dataclasses.replace(
         cal.template, use_labels=use_labels, use_poses=use_poses, use_root=use_root, label_bias=bias,
+        search_bias=search_bias if use_poses else 0.0,
         cross_validated={"iou": [float(iou[0])] + [v for _, v in fitted], "rotation_deg": rotation.tolist(),
                          "labels_rotation_deg": label_rotation})
 
@@ -776,5 +811,5 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     return calibration
 
 
-__all__ = ["FROM_PARTS", "LABEL_BIASES", "MIN_SECOND_MODE_GAIN_DEG", "MIN_FRAME_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
+__all__ = ["FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "MIN_SECOND_MODE_GAIN_DEG", "MIN_FRAME_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
            "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts", "observe", "posed_parts"]

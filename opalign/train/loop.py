@@ -402,14 +402,14 @@ def frames_record(calibration) -> dict | None:
 
 def template_record(calibration) -> dict | None:
     """The calibration's part template for a model's record: what predict takes of the search,
-    the margin of its labels, and the cross-validated figures behind them ([network, search,
+    the margins of its labels and of its cost, and the cross-validated figures behind them ([network, search,
     search with the root refined] mean part IoU and rotation error, degrees); None without one."""
     template = None if calibration is None else calibration.template
     if template is None:
         return None
     figures = template.cross_validated or {}
     return {"use_labels": template.use_labels, "use_poses": template.use_poses, "use_root": template.use_root,
-            "label_bias": template.label_bias,
+            "label_bias": template.label_bias, "search_bias": template.search_bias,
             **{f"cross_validated_{k}": [round(v, 3) for v in figures[k]] for k in CROSS_VALIDATED if k in figures}}
 
 

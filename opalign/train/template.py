@@ -78,7 +78,9 @@ class PartTemplate:
     with the root refined], "labels_rotation_deg": [the parts output under the network's
     labels, under the template's]} (mean part IoU and rotation error, the latter under the part
     correspondence the labels give), or None. label_bias: the margin of :func:`part_labels`
-    (in tau^2 of squared distance; positive favours the root part).
+    (in tau^2 of squared distance; positive favours the root part). search_bias (>= 0, tau^2):
+    in the search's cost, a moving part explains a point only where it lies nearer to it than
+    the other parts by this margin.
     """
 
     parts: list
@@ -90,6 +92,7 @@ class PartTemplate:
     use_root: bool = False
     cross_validated: dict | None = None
     label_bias: float = 0.0
+    search_bias: float = 0.0
     _setup: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -117,7 +120,8 @@ class PartTemplate:
                 "states": np.asarray(self.states).tolist(),
                 "use_labels": bool(self.use_labels), "use_poses": bool(self.use_poses),
                 "use_root": bool(self.use_root),
-                "cross_validated": self.cross_validated, "label_bias": float(self.label_bias)}
+                "cross_validated": self.cross_validated, "label_bias": float(self.label_bias),
+                "search_bias": float(self.search_bias)}
 
     @classmethod
     def from_dict(cls, obj: dict, category: Category) -> "PartTemplate":
@@ -132,19 +136,20 @@ class PartTemplate:
             figures = obj.get("cross_validated")
             figures = None if figures is None else {k: [float(v) for v in figures[k]] for k in CROSS_VALIDATED
                                                      if k in figures}
-            # Templates calibrated before the margin existed took the nearest part outright.
-            label_bias = float(obj.get("label_bias", 0.0))
+            # Templates calibrated before the margins existed took the nearest part outright.
+            biases = float(obj.get("label_bias", 0.0)), float(obj.get("search_bias", 0.0))
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a part template ({err})") from None
         arrays = parts + axes + pivots + [states]
         if (len(parts) != P or len(axes) != J or len(pivots) != J or states.shape != (J, 2)
                 or any(len(p) == 0 for p in parts) or any(len(a) == 0 or a.shape != c.shape
                                                           for a, c in zip(axes, pivots))
-                or not all(np.isfinite(a).all() for a in arrays) or not np.isfinite(label_bias)
+                or not all(np.isfinite(a).all() for a in arrays) or not np.isfinite(biases).all()
+                or biases[1] < 0
                 or not all(np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6) for a in axes)):
             raise BadInputError(f"the part template does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
-        return cls(parts, axes, pivots, states, *flags, figures, label_bias)
+        return cls(parts, axes, pivots, states, *flags, figures, *biases)
 
 
 def _thin(points: np.ndarray, cell: float, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -295,6 +300,9 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
     for _ in range(ROUNDS if J > 1 else 1):
         for k, spec in enumerate(category.joints):
             floor = np.delete(sqd[:, rows], spec.child, axis=0).min(axis=0)
+            # The margin's cost, sum 1 - exp(-min(floor, d^2 + b tau^2) / tau^2), is the plain cost
+            # with the floor lowered by b tau^2 (clipped at zero), times exp(-b), plus a constant.
+            floor = np.maximum(floor - np.float32(template.search_bias * tau ** 2), np.float32(0.0))
             tried = [costs(k, floor, *motions) for motions in coarse[k]]
             h, i = np.unravel_index(int(np.argmin(tried)), (len(tried), COARSE_STATES))
             axis, pivot = template.axes[k][h], template.pivots[k][h]

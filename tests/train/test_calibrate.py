@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 from opalign.categories import get_category
 from opalign.data.normalise import Normalisation, sample_indices
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
-from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, NetCalibration, _fit_label_bias, _turn_classifier,
+from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, NetCalibration, _fit_label_bias, _turn_classifier,
                                      assemble, calibrate_net, observe)
 from opalign.train.turns import TURN_FEATURES
 from opalign.train.config import TrainConfig
@@ -250,6 +250,7 @@ def test_the_search_takes_over_where_the_part_level_sees_no_lid(laptop_train_30,
     iou, rotation = cal.template.cross_validated["iou"], cal.template.cross_validated["rotation_deg"]
     assert iou[1] > iou[0] + 0.2 and rotation[1] < rotation[0] - 10
     assert cal.template.label_bias in LABEL_BIASES and len(iou) == 4
+    assert cal.template.search_bias in SEARCH_BIASES
     assert len(cal.template.cross_validated["labels_rotation_deg"]) == 2
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).template is None
     back = NetCalibration.from_dict(cal.to_dict(), cat)

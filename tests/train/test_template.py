@@ -247,3 +247,36 @@ def test_the_label_margin_moves_points_between_the_root_and_the_moving_parts():
         counts.append(int((found.labels == 1).sum()))
     assert counts == sorted(counts, reverse=True) and counts[0] == len(x) and counts[-1] == 0
     assert 0 < counts[3] and counts[1] < len(x)  # small margins move only the points near both parts
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 1.0))
+def test_the_search_margin_is_the_plain_cost_with_a_lowered_floor(seed, bias):
+    # What the search's comment claims: with the floor lowered by b tau^2 (clipped at zero), the
+    # kernel's plain cost is the margin's cost, sum 1 - exp(-min(floor, d^2 + b tau^2) / tau^2),
+    # up to a positive factor and a constant, so both rank the candidate motions alike.
+    rng = np.random.default_rng(seed)
+    grid = WASHER.search_setup(get_category("washer"))[0][1]
+    tau = 0.05
+    queries = rng.uniform(-0.4, 0.4, (200, 3)).astype(np.float32)
+    floor = (rng.uniform(0.0, 3.0, 200) * tau ** 2).astype(np.float32)
+    R = Rotation.random(8, random_state=seed).as_matrix()
+    t = rng.normal(scale=0.05, size=(8, 3))
+    d2 = np.stack([grid.query((queries @ Rk.T + tk).astype(np.float32))[1] for Rk, tk in zip(R, t)])
+    margin = (1 - np.exp(-np.minimum(floor, d2 + bias * tau ** 2) / tau ** 2)).sum(axis=1)
+    lowered = np.maximum(floor - np.float32(bias * tau ** 2), np.float32(0.0))
+    plain = grid.motion_costs(queries, lowered, R, t, tau)
+    constant = margin - np.exp(-bias) * plain
+    np.testing.assert_allclose(constant, constant[0], atol=1e-3)
+
+
+def test_a_search_margin_still_finds_the_door_and_round_trips():
+    cat = get_category("washer")
+    rng = np.random.default_rng(23)
+    x, _ = _observe([WASHER_BODY, _rotate(WASHER_DOOR, Y, HINGES["right"], 1.2)], np.eye(3), np.zeros(3), rng)
+    found = fit_articulation(dataclasses.replace(WASHER, search_bias=0.1), cat, np.eye(3), np.zeros(3), x)
+    assert found.states[0] == pytest.approx(1.2, abs=np.radians(3.0))
+    back = PartTemplate.from_dict(dataclasses.replace(WASHER, search_bias=0.1).to_dict(), cat)
+    assert back.search_bias == 0.1
+    with pytest.raises(BadInputError, match="does not fit"):
+        PartTemplate.from_dict({**WASHER.to_dict(), "search_bias": -0.1}, cat)
