@@ -439,9 +439,10 @@ TRAINING = [
     training scans' parts at rest into a part template and tries, cross-validated by object
     instance, the object frame's corrections (snapping it onto the faces it sees, turning it by
     the training views, choosing among the plausible turns by the template's fit or by a turn
-    classifier that reads what the points show) and the articulation search: `predict` takes the corrections, the
-    search's labels, its moving-part poses and its refinement of the root pose only where each
-    helped. `predict` applies exactly this.
+    classifier that reads what the points show) and the articulation search: `predict` takes the
+    corrections, the search's moving-part poses, its refinement of the root pose and the labels
+    of the template posed where the parts are output (with the margins that served the training
+    scans best) only where each helped. `predict` applies exactly this.
     """),
     code("""
     from opalign.categories import get_category
@@ -473,7 +474,8 @@ TRAINING = [
         iou, rotation = template.cross_validated["iou"], template.cross_validated["rotation_deg"]
         print(f"articulation search: IoU {iou[0]:.0%} -> {iou[1]:.0%}, rotation {rotation[0]:.0f} -> "
               f"{rotation[1]:.0f} deg ({rotation[2]:.0f} with the root refined; cross-validated)")
-        print(f"predict takes its labels: {template.use_labels}, its poses: {template.use_poses}, "
+        print(f"predict takes the template's labels: {template.use_labels} (margin {template.label_bias:g} tau^2), "
+              f"its poses: {template.use_poses} (search margin {template.search_bias:g}), "
               f"its root refinement: {template.use_root}")
     """),
     md("""
