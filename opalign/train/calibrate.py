@@ -30,7 +30,8 @@ from training scans with GT, what the paper's evaluation fixes:
   (:data:`MIN_TEMPLATE_IOU_GAIN`, :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`), and the margin by
   which a point must be nearer a moving part than the root to take its label
   (:func:`opalign.train.template.part_labels`), of :data:`LABEL_BIASES` the one with the best
-  mean IoU on the training scans.
+  mean IoU on the training scans, and a margin in the search's cost (:data:`SEARCH_BIASES`)
+  where it lowers their mean part rotation error.
 
 This module (called by the training loop's last step) is the only reader of training GT.
 :func:`observe` and :func:`assemble` are the predict path; calibration runs the same code, so
@@ -354,7 +355,8 @@ def _turn_features(R: np.ndarray, t: np.ndarray, obs: Observation):
 def posed_parts(cal: NetCalibration, category: Category, obs: Observation
                 ) -> tuple[NetCalibration, np.ndarray, np.ndarray, object]:
     """(the observation's one-mode calibration (:meth:`NetCalibration.for_observation`), R (P, 3, 3),
-    t (P, 3), the template's fit from R[0], t[0] where the turn's choice made it, else None):
+    t (P, 3), the template's fit from R[0], t[0] where the turn's choice made it at the
+    template's own search margin (zero), else None):
     canonical -> scan frame part poses, category order, the object frame snapped onto the
     visible faces (:func:`_snapped_parts`) and turned where the calibration says so; a turn of
     the canonical frame turns each part's."""
