@@ -175,7 +175,7 @@ def template_table() -> list[str]:
     """What predict takes of each shipped model's articulation search, from its record."""
     lines = ["| category | template labels | search poses | root refined | label margin | search margin "
              "| IoU %, network / search / "
-             "refined root / template on the network's parts | rotation deg, network / search / refined root "
+             "refined root / template on the network's parts | rotation deg, network / search / refined root, each with its labels "
              "| rotation deg of the parts output, under the network's / the template's labels |",
              "|---|---|---|---|---|---|---|---|---|"]
     for category, t in _shipped_records("calibration_template"):

@@ -614,11 +614,11 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
     :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement where it beats both the
     network and the search alone, each at the search margin that serves it best
-    (:func:`_fit_search_bias`); its labels (those of the template at the search's poses, or
-    where predict keeps the network's poses, at those), at their margin
-    (:func:`_fit_label_bias`), where they raise the mean part IoU by :data:`MIN_TEMPLATE_IOU_GAIN`,
-    or lose less than that and lower the rotation error (scored under the correspondence the
-    labels give) by :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`.
+    (:func:`_fit_search_bias`), and each output scored with its labels: those of the template
+    posed at its parts, at their margin (:func:`_fit_label_bias`), where they raise the mean
+    part IoU by :data:`MIN_TEMPLATE_IOU_GAIN`, or lose less than that and lower the rotation
+    error (scored under the correspondence the labels give) by
+    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`, else the network's.
     """
     S, P = len(observations), cat.num_parts
     weights = [None] + ([0.0, *TEMPLATE_WEIGHTS] if templates is not None else [0.0])
@@ -692,28 +692,33 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     chosen = [searches[i][pose_of[i][w]] for i in range(S)]
     search_bias, chosen, rotation[1:] = _fit_search_bias(cat, observations, R_gt, labels_gt, fold, templates,
                                                          chosen, rotation[1:])
+    taus = [templates[k].search_setup(cat)[1] for k in fold]
+    # Each output's parts (the network's; the search's; with the root refined) and the template's
+    # distances to them, with which its labels would be made.
+    outputs = [[(chosen[i][0][0], posed_sqdist(templates[fold[i]], cat, *chosen[i][0], observations[i].sample))
+                for i in range(S)]] + [[(found[u].R, found[u].sqdist) for _, found in chosen] for u in (0, 1)]
+    # Each output with its labels, the network's or the template's (at their margin): the labels
+    # pick the part correspondence the poses are scored under, and the template's, posed where
+    # the parts are output, may agree with the poses where the network's do not.
+    labelled = []
+    for out in outputs:
+        bias, labels_iou = _fit_label_bias([sq for _, sq in out], taus, labels_gt, fold, P)
+        by_labels = [float(np.mean([_scored(labels, R, gt, R_true, P)[1] for labels, (R, _), gt, R_true in zip(
+            options, out, labels_gt, R_gt)])) for options in (
+            net_labels, [part_labels(sq, tau, bias) for (_, sq), tau in zip(out, taus)])]
+        take = bool(labels_iou >= iou[0] + MIN_TEMPLATE_IOU_GAIN or (
+            labels_iou > iou[0] - MIN_TEMPLATE_IOU_GAIN
+            and by_labels[1] <= by_labels[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG))
+        labelled.append((take, bias, labels_iou, by_labels, by_labels[int(take)]))
+    rotation = np.array([rot for *_, rot in labelled])
     use_root = bool(rotation[2] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
     use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
-    taus = [templates[k].search_setup(cat)[1] for k in fold]
-    sqdists = [[found.sqdist for _, (found, _) in chosen], [found.sqdist for _, (_, found) in chosen],
-               [posed_sqdist(templates[fold[i]], cat, *chosen[i][0], observations[i].sample) for i in range(S)]]
-    fitted = [_fit_label_bias(sq, taus, labels_gt, fold, P) for sq in sqdists]
-    use = (2 if use_root else 1) if use_poses else 3
-    bias, labels_iou = fitted[use - 1]
-    # The labels pick the part correspondence the poses are scored under: the template's, posed
-    # where the parts are output, may agree with the poses where the network's do not.
-    R_out = [chosen[i][1][use - 1].R if use_poses else chosen[i][0][0] for i in range(S)]
-    label_rotation = [float(np.mean([_scored(labels, R, gt, R_true, P)[1] for labels, R, gt, R_true in zip(
-        options, R_out, labels_gt, R_gt)])) for options in (
-        net_labels, [part_labels(sq, tau, bias) for sq, tau in zip(sqdists[use - 1], taus)])]
-    use_labels = bool(labels_iou >= iou[0] + MIN_TEMPLATE_IOU_GAIN or (
-        labels_iou > iou[0] - MIN_TEMPLATE_IOU_GAIN
-        and label_rotation[1] <= label_rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG))
+    use_labels, bias, _, label_rotation, _ = labelled[(2 if use_root else 1) if use_poses else 0]
     cal.template = dataclasses.replace(
         cal.template, use_labels=use_labels, use_poses=use_poses, use_root=use_root, label_bias=bias,
         search_bias=search_bias if use_poses else 0.0,
-        cross_validated={"iou": [float(iou[0])] + [v for _, v in fitted], "rotation_deg": rotation.tolist(),
-                         "labels_rotation_deg": label_rotation})
+        cross_validated={"iou": [float(iou[0])] + [labelled[u][2] for u in (1, 2, 0)],
+                         "rotation_deg": rotation.tolist(), "labels_rotation_deg": label_rotation})
 
 
 def _template_points(cat: Category, scans, R_gt: np.ndarray) -> list:
