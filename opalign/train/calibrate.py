@@ -332,7 +332,9 @@ def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np
     bytes, for the search from the chosen turn to reuse). The turns are weighed by the plain
     search's costs, whatever the template's search margin (the view prior was fitted on those)."""
     fits = {}
-    template = dataclasses.replace(template, search_bias=0.0)
+    if template.search_bias:
+        template.search_setup(category)  # built before the copy, which then shares it
+        template = dataclasses.replace(template, search_bias=0.0)
 
     def costs(turns):
         for G in turns:
@@ -432,8 +434,8 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
         found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root, fit)
         R, t = found.R, found.t
     if template is not None and template.use_labels:
-        sqdist = found.sqdist if searched else posed_sqdist(template, category, R, t, obs.sample)
-        labels = part_labels(sqdist, template.search_setup(category)[1], template.label_bias)
+        labels = found.labels if searched else part_labels(
+            posed_sqdist(template, category, R, t, obs.sample), template.search_setup(category)[1], template.label_bias)
     parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
     joints = []
     for k, spec in enumerate(category.joints):
@@ -573,27 +575,34 @@ def _fit_label_bias(sqdists: list, taus: Sequence[float], labels_gt, fold: np.nd
     return LABEL_BIASES[int(np.argmax(ious.mean(axis=0)))], float(held_out.mean())
 
 
+def _mean_rotation(labels: list, R: list, labels_gt, R_gt: np.ndarray, P: int) -> float:
+    """Mean part rotation error (degrees) of the scans' outputs (labels (n,), R (P, 3, 3)), each
+    scored as the evaluation scores it (:func:`_scored`)."""
+    return float(np.mean([_scored(lab, rot, gt, R_true, P)[1] for lab, rot, gt, R_true in zip(labels, R, labels_gt, R_gt)]))
+
+
 def _fit_search_bias(cat: Category, observations, R_gt: np.ndarray, labels_gt, fold: np.ndarray, templates: dict,
-                     chosen: list, rotation: np.ndarray) -> tuple[float, list, np.ndarray]:
+                     chosen: list, rotation: np.ndarray) -> tuple[float, list]:
     """(the search margin of :data:`SEARCH_BIASES`, each scan's (network parts, (search, search
-    with the root refined)) at it, their mean part rotation errors (2,)): the margin whose better
-    search lowers the training scans' mean part rotation error most, where it does so by
-    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` over the plain search's (margin 0). chosen: each
-    scan's (network parts, searches) at margin 0, searched with its fold's template from the
-    frame the chosen correction gives; rotation (2,) their errors."""
+    with the root refined)) at it): the margin whose better search lowers the training scans'
+    mean part rotation error most, where it does so by :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`
+    over the plain search's (margin 0). chosen: each scan's (network parts, searches) at margin
+    0, searched with its fold's template from the frame the chosen correction gives; rotation
+    (2,) their mean errors."""
     P = cat.num_parts
-    best = (SEARCH_BIASES[0], chosen, np.asarray(rotation, dtype=np.float64))
+    # A margin must beat the plain search by the gain, and any margin before it.
+    best, threshold = (SEARCH_BIASES[0], chosen), float(np.min(rotation)) - MIN_TEMPLATE_ROTATION_GAIN_DEG
     for bias in SEARCH_BIASES[1:]:
-        tried, errors = [], np.zeros(2)
+        at_bias = {k: dataclasses.replace(template, search_bias=bias) for k, template in templates.items()}
+        tried = []
         for i, ((R, t), _) in enumerate(chosen):
-            template = dataclasses.replace(templates[fold[i]], search_bias=bias)
-            plain = fit_articulation(template, cat, R[0], t[0], observations[i].sample)
-            found = plain, fit_articulation(template, cat, R[0], t[0], observations[i].sample, True, plain)
-            tried.append(((R, t), found))
-            errors += [_scored(f.labels, f.R, labels_gt[i], R_gt[i], P)[1] for f in found]
-        errors /= len(chosen)
-        if errors.min() <= min(best[2].min(), rotation.min() - MIN_TEMPLATE_ROTATION_GAIN_DEG):
-            best = bias, tried, errors
+            sample = observations[i].sample
+            plain = fit_articulation(at_bias[fold[i]], cat, R[0], t[0], sample)
+            tried.append(((R, t), (plain, fit_articulation(at_bias[fold[i]], cat, R[0], t[0], sample, True, plain))))
+        error = min(_mean_rotation([found[u].labels for _, found in tried], [found[u].R for _, found in tried],
+                                   labels_gt, R_gt, P) for u in (0, 1))
+        if error <= threshold:
+            best, threshold = (bias, tried), error
     return best
 
 
@@ -690,8 +699,7 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
         return
     iou, rotation = iou[w], rotation[w]
     chosen = [searches[i][pose_of[i][w]] for i in range(S)]
-    search_bias, chosen, rotation[1:] = _fit_search_bias(cat, observations, R_gt, labels_gt, fold, templates,
-                                                         chosen, rotation[1:])
+    search_bias, chosen = _fit_search_bias(cat, observations, R_gt, labels_gt, fold, templates, chosen, rotation[1:])
     taus = [templates[k].search_setup(cat)[1] for k in fold]
     # Each output's parts (the network's; the search's; with the root refined) and the template's
     # distances to them, with which its labels would be made.
@@ -703,9 +711,9 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     labelled = []
     for out in outputs:
         bias, labels_iou = _fit_label_bias([sq for _, sq in out], taus, labels_gt, fold, P)
-        by_labels = [float(np.mean([_scored(labels, R, gt, R_true, P)[1] for labels, (R, _), gt, R_true in zip(
-            options, out, labels_gt, R_gt)])) for options in (
-            net_labels, [part_labels(sq, tau, bias) for (_, sq), tau in zip(out, taus)])]
+        template_labels = [part_labels(sq, tau, bias) for (_, sq), tau in zip(out, taus)]
+        by_labels = [_mean_rotation(options, [R for R, _ in out], labels_gt, R_gt, P)
+                     for options in (net_labels, template_labels)]
         take = bool(labels_iou >= iou[0] + MIN_TEMPLATE_IOU_GAIN or (
             labels_iou > iou[0] - MIN_TEMPLATE_IOU_GAIN
             and by_labels[1] <= by_labels[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG))

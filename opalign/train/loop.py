@@ -402,8 +402,9 @@ def frames_record(calibration) -> dict | None:
 
 def template_record(calibration) -> dict | None:
     """The calibration's part template for a model's record: what predict takes of the search,
-    the margins of its labels and of its cost, and the cross-validated figures behind them ([network, search,
-    search with the root refined] mean part IoU and rotation error, degrees); None without one."""
+    the margins of its labels and of its cost, and the cross-validated figures behind them
+    (:data:`opalign.train.template.CROSS_VALIDATED`: mean part IoU and rotation error, degrees);
+    None without one."""
     template = None if calibration is None else calibration.template
     if template is None:
         return None

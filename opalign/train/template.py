@@ -77,10 +77,10 @@ class PartTemplate:
     refined, template posed at the network's parts], "rotation_deg": [network, search, search
     with the root refined, each with the labels it would take], "labels_rotation_deg": [the
     parts output under the network's labels, under the template's]} (mean part IoU and rotation
-    error, the latter under the part correspondence the labels give), or None. label_bias: the margin of :func:`part_labels`
-    (in tau^2 of squared distance; positive favours the root part). search_bias (>= 0, tau^2):
-    in the search's cost, a moving part explains a point only where it lies nearer to it than
-    the other parts by this margin.
+    error, the latter under the part correspondence the labels give), or None. label_bias: the
+    margin of :func:`part_labels` (in tau^2 of squared distance; positive favours the root
+    part). search_bias (>= 0, tau^2): in the search's cost, a moving part explains a point only
+    where it lies nearer to it than the other parts by this margin.
     """
 
     parts: list
@@ -237,8 +237,9 @@ class Articulation:
     given, or as refined); pivots, directions (J, 3), states (J,): the joints, direction signed
     like the template's axis; sqdist (P, n) float32: each observed point's squared distance to
     each posed part (the grid's answers); labels (n,) int64: :func:`part_labels` of them with the
-    template's margin; cost: how badly the posed template explains the observed points, the mean over them of
-    1 - exp(-d^2 / tau^2), d the distance to the nearest posed part (0 all explained, 1 none)."""
+    template's margin; cost: how badly the posed template explains the observed points, the
+    mean over them of 1 - exp(-d^2 / tau^2), d the distance to the nearest posed part (0 all
+    explained, 1 none)."""
 
     R: np.ndarray
     t: np.ndarray
