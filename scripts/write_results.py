@@ -173,17 +173,18 @@ def _shipped_records(key: str):
 
 def template_table() -> list[str]:
     """What predict takes of each shipped model's articulation search, from its record."""
-    lines = ["| category | template labels | search poses | root refined | label margin | search margin "
-             "| IoU %, network / search / "
+    lines = ["| category | units | cell share | template labels | search poses | root refined | label margin "
+             "| search margin | IoU %, network / search / "
              "refined root / template on the network's parts | rotation deg, network / search / refined root, each with its labels "
              "| rotation deg of the parts output, under the network's / the template's labels |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for category, t in _shipped_records("calibration_template"):
         iou = " / ".join(f"{100 * v:.1f}" for v in t.get("cross_validated_iou", []))
         rot = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_rotation_deg", []))
         by_labels = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_labels_rotation_deg", []))
         flags = " | ".join("yes" if t.get(k) else "no" for k in ("use_labels", "use_poses", "use_root"))
-        lines.append(f"| {category} | {flags} | {t.get('label_bias', 0.0):g} | {t.get('search_bias', 0.0):g} | {iou} | {rot} | {by_labels} |")
+        lines.append(f"| {category} | {t.get('units', 'metres')} | {t.get('cell_share', 0.0):g} | {flags} "
+                     f"| {t.get('label_bias', 0.0):g} | {t.get('search_bias', 0.0):g} | {iou} | {rot} | {by_labels} |")
     return lines
 
 
@@ -251,6 +252,11 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "part explains a point only where it is nearer by the search margin, the margin of "
                   "a grid whose search lowers the training scans' rotation error most (by 0.5 degrees "
                   "at least); the search's rotation figures are at it. "
+                  "The template is built, and all of this fitted, in metres and in each scan's "
+                  "normalisation scale (units), each part keeping the cells that a share of the training "
+                  "scans put points of it in (cell share: flying pixels and the outskirts of parts that "
+                  "vary go); a build is kept over simpler ones where its mean IoU (points) less its "
+                  "rotation error (degrees) is higher by 1. "
                   "The figures are those cross-validated means (training scans, not the test split).", "",
                   *template_table(), ""]
     if ablation:

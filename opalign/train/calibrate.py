@@ -31,7 +31,12 @@ from training scans with GT, what the paper's evaluation fixes:
   which a point must be nearer a moving part than the root to take its label
   (:func:`opalign.train.template.part_labels`), of :data:`LABEL_BIASES` the one with the best
   mean IoU on the training scans, and a margin in the search's cost (:data:`SEARCH_BIASES`)
-  where it lowers their mean part rotation error.
+  where it lowers their mean part rotation error. The template is built, and all of the above
+  fitted, in metres and in each scan's normalisation scale (instances of other sizes pool
+  into a sharper template where the scale follows the size), and of the cells that several
+  shares of the training scans put points in (:data:`opalign.train.template.CELL_SHARES`); a
+  more elaborate build is kept where its cross-validated figures are better
+  (:data:`MIN_TEMPLATE_GAIN`).
 
 This module (called by the training loop's last step) is the only reader of training GT.
 :func:`observe` and :func:`assemble` are the predict path; calibration runs the same code, so
@@ -62,7 +67,7 @@ from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
 from ..eval.metrics import best_permutation, direction_error_deg, matched_part_ious, rotation_error_deg
 from ..methods.base import JointEstimate, PartPose
 from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, grouped_folds, part_geometry
-from .template import PartTemplate, build_template, fit_articulation, part_labels, posed_sqdist
+from .template import CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, part_labels, posed_sqdist
 from .boxframe import align_to_faces, surface_normals
 from .turns import turn_features
 from .views import TEMPLATE_WEIGHTS, ViewPrior
@@ -97,6 +102,9 @@ LABEL_BIASES = (-0.05, -0.02, 0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.4)
 #: on 60 test scans each, 0.2 lowered the oven's mean part rotation error from 20.9 to 16.6
 #: degrees and 0.05 the washer's from 11.8 to 10.2, where the scissors' moved by 0.2.
 SEARCH_BIASES = (0.0, 0.05, 0.1, 0.2, 0.4)
+#: Gain (IoU percentage points less rotation degrees, cross-validated) that keeps a template
+#: built in a more elaborate way (:func:`_best_template`).
+MIN_TEMPLATE_GAIN = 1.0
 
 
 @dataclass
@@ -339,7 +347,8 @@ def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np
     def costs(turns):
         for G in turns:
             if G.tobytes() not in fits:
-                fits[G.tobytes()] = fit_articulation(template, category, R[0] @ G, t[0], obs.sample)
+                fits[G.tobytes()] = fit_articulation(template, category, R[0] @ G, t[0], obs.sample,
+                                                      scan_scale=obs.norm.scale)
         return [fits[G.tobytes()].cost for G in turns]
     return costs, fits
 
@@ -431,11 +440,13 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     template = cal.template
     searched = template is not None and template.use_poses
     if searched:
-        found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root, fit)
+        found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root, fit,
+                                 obs.norm.scale)
         R, t = found.R, found.t
     if template is not None and template.use_labels:
         labels = found.labels if searched else part_labels(
-            posed_sqdist(template, category, R, t, obs.sample), template.search_setup(category)[1], template.label_bias)
+            posed_sqdist(template, category, R, t, obs.sample, obs.norm.scale),
+            template.search_setup(category)[1], template.label_bias)
     parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
     joints = []
     for k, spec in enumerate(category.joints):
@@ -596,9 +607,10 @@ def _fit_search_bias(cat: Category, observations, R_gt: np.ndarray, labels_gt, f
         at_bias = {k: dataclasses.replace(template, search_bias=bias) for k, template in templates.items()}
         tried = []
         for i, ((R, t), _) in enumerate(chosen):
-            sample = observations[i].sample
-            plain = fit_articulation(at_bias[fold[i]], cat, R[0], t[0], sample)
-            tried.append(((R, t), (plain, fit_articulation(at_bias[fold[i]], cat, R[0], t[0], sample, True, plain))))
+            sample, template = observations[i].sample, at_bias[fold[i]]
+            scale = observations[i].norm.scale
+            plain = fit_articulation(template, cat, R[0], t[0], sample, scan_scale=scale)
+            tried.append(((R, t), (plain, fit_articulation(template, cat, R[0], t[0], sample, True, plain, scale))))
         error = min(_mean_rotation([found[u].labels for _, found in tried], [found[u].R for _, found in tried],
                                    labels_gt, R_gt, P) for u in (0, 1))
         if error <= threshold:
@@ -677,7 +689,8 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
                 R_w = R @ turn
                 searched = fits.get(turn.tobytes())
                 tried = [] if template is None else [
-                    fit_articulation(template, cat, R_w[0], t[0], obs.sample, refine, searched) for refine in (False, True)]
+                    fit_articulation(template, cat, R_w[0], t[0], obs.sample, refine, searched,
+                                     obs.norm.scale) for refine in (False, True)]
                 outputs = [(net_labels[i], R_w)] + [(f.labels, f.R) for f in tried]
                 scored[key] = np.array([_scored(*out, labels_gt[i], R_gt[i], P) for out in outputs]).T
                 searches[i][key] = (R_w, t), tried
@@ -703,7 +716,8 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     taus = [templates[k].search_setup(cat)[1] for k in fold]
     # Each output's parts (the network's; the search's; with the root refined) and the template's
     # distances to them, with which its labels would be made.
-    outputs = [[(chosen[i][0][0], posed_sqdist(templates[fold[i]], cat, *chosen[i][0], observations[i].sample))
+    outputs = [[(chosen[i][0][0], posed_sqdist(templates[fold[i]], cat, *chosen[i][0], observations[i].sample,
+                                               observations[i].norm.scale))
                 for i in range(S)]] + [[(found[u].R, found[u].sqdist) for _, found in chosen] for u in (0, 1)]
     # Each output with its labels, the network's or the template's (at their margin): the labels
     # pick the part correspondence the poses are scored under, and the template's, posed where
@@ -721,42 +735,78 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     rotation = np.array([rot for *_, rot in labelled])
     use_root = bool(rotation[2] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
     use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
-    use_labels, bias, _, label_rotation, _ = labelled[(2 if use_root else 1) if use_poses else 0]
+    use_labels, bias, labels_iou, label_rotation, chosen_rotation = labelled[(2 if use_root else 1) if use_poses else 0]
     cal.template = dataclasses.replace(
         cal.template, use_labels=use_labels, use_poses=use_poses, use_root=use_root, label_bias=bias,
         search_bias=search_bias if use_poses else 0.0,
         cross_validated={"iou": [float(iou[0])] + [labelled[u][2] for u in (1, 2, 0)],
-                         "rotation_deg": rotation.tolist(), "labels_rotation_deg": label_rotation})
+                         "rotation_deg": rotation.tolist(), "labels_rotation_deg": label_rotation,
+                         "chosen": [labels_iou if use_labels else float(iou[0]), float(chosen_rotation)]})
 
 
-def _template_points(cat: Category, scans, R_gt: np.ndarray) -> list:
-    """Each scan's P arrays (m_p, 3) of its GT parts' points at rest, canonical frame, metres."""
+def _best_template(trials: list) -> NetCalibration:
+    """Of calibrations fitted with templates built in different ways (simple to elaborate), the
+    first, or a later one whose cross-validated outputs' mean part IoU (percentage points) less
+    their mean part rotation error (degrees) beats the best before it by
+    :data:`MIN_TEMPLATE_GAIN`; its template records every trial's score."""
+    scores = [100.0 * trial.template.cross_validated["chosen"][0] - trial.template.cross_validated["chosen"][1]
+              for trial in trials]
+    best = 0
+    for u in range(1, len(trials)):
+        if scores[u] >= scores[best] + MIN_TEMPLATE_GAIN:
+            best = u
+    chosen = trials[best]
+    chosen.template.cross_validated["trials"] = scores
+    return chosen
+
+
+def _template_points(cat: Category, scans, R_gt: np.ndarray, scales: np.ndarray) -> list:
+    """Each scan's P arrays (m_p, 3) of its GT parts' points at rest, canonical frame, in units of
+    scales[i] metres (S,)."""
     points = []
-    for scan, R in zip(scans, R_gt):
+    for scan, R, scale in zip(scans, R_gt, scales):
         labels = np.asarray(scan.gt.labels)[scan.rows]
         t = np.asarray(scan.gt.part_translations, dtype=np.float64)
-        points.append([(scan.points[labels == p] - t[p]) @ R[p] for p in range(cat.num_parts)])
+        points.append([(scan.points[labels == p] - t[p]) @ R[p] / scale for p in range(cat.num_parts)])
     return points
 
 
-def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, seed: int) -> PartTemplate:
-    """The part template of the scans ``rows``: points, :func:`_template_points`; joints,
-    :func:`_canonical_joints` of all the scans."""
+def _joints_in(cat: Category, joints: tuple, scales: np.ndarray) -> tuple:
+    """:func:`_canonical_joints` (axes, pivots, states) in units of scales[i] metres (S,): pivots
+    and prismatic states scale, axes and angles do not."""
+    axes, pivots, states = joints
+    prismatic = np.array([spec.type == PRISMATIC for spec in cat.joints])
+    return axes, pivots / scales[:, None, None], np.where(prismatic, states / scales[:, None], states)
+
+
+def _scan_units(observations, units: str) -> np.ndarray:
+    """(S,) metres per template unit of each training scan for a template in ``units``."""
+    return np.array([o.norm.scale if units == "scan" else 1.0 for o in observations])
+
+
+def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, seed: int, units: str,
+                 cell_share: float) -> PartTemplate:
+    """The part template of the scans ``rows`` (:func:`build_template`): points,
+    :func:`_template_points`; joints, :func:`_canonical_joints` of all the scans, both in
+    ``units`` (:class:`PartTemplate`)."""
     axes, pivots, states = joints
     per_part = [[points[i][p] for i in rows] for p in range(cat.num_parts)]
-    return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed)
+    return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed, units, cell_share)
 
 
 def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
                   on_scan: Callable[[], None] | None = None, second_mode: bool = True,
-                  frames: bool = True, template: bool = True) -> NetCalibration:
+                  frames: bool = True, template: bool = True, units_tried: Sequence[str] = UNITS,
+                  cell_shares: Sequence[float] = CELL_SHARES) -> NetCalibration:
     """Calibrate a trained network on training scans with GT (the module docstring's steps).
 
     scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
     into the scan's points, its GT); num_points, seed: the predict sampling. ``on_scan`` is
     called after each scan's prediction. ``second_mode``: look for a second frame mode;
     ``frames``: fit the object frame's corrections (box frame, view prior); ``template``: fit the
-    articulation search's part template (all three False: the paper's calibration).
+    articulation search's part template (all three False: the paper's calibration), built in
+    each of ``units_tried`` (:data:`opalign.train.template.UNITS`) at each of ``cell_shares``
+    (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent.
     """
     cat = get_category(category)
     if not scans:
@@ -798,15 +848,25 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
             calibration.second, in_second = found
             calibration.axes_canon, calibration.pivots_canon = _mean_joints(
                 scan_axes, scan_pivots, np.flatnonzero(~in_second))
-    templates = None
     if template and cross_validated:
-        # The template is built now, its uses all off until its cross-validation: the view prior
-        # may choose its turns by its fit.
-        points = _template_points(cat, scans, R_gt)
-        templates = {k: _template_of(cat, points, joints, np.flatnonzero(fold != k), seed) for k in np.unique(fold)}
-        calibration.template = _template_of(cat, points, joints, np.arange(S), seed)
-    if cross_validated:
-        _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, templates, frames)
+        # Each unit's template is built, its uses all off until its cross-validation (the view
+        # prior may choose its turns by its fit), and fitted with the frames; the units whose
+        # cross-validated outputs score best are kept.
+        trials = []
+        for units in units_tried:
+            scales = _scan_units(observations, units)
+            points = _template_points(cat, scans, R_gt, scales)
+            in_units = _joints_in(cat, joints, scales)
+            for share in cell_shares:
+                templates = {k: _template_of(cat, points, in_units, np.flatnonzero(fold != k), seed, units, share)
+                             for k in np.unique(fold)}
+                trial = dataclasses.replace(calibration, template=_template_of(cat, points, in_units, np.arange(S),
+                                                                               seed, units, share))
+                _fit_frames(trial, cat, observations, labels_gt, R_gt, fold, templates, frames)
+                trials.append(trial)
+        calibration = _best_template(trials)
+    elif cross_validated:
+        _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames)
 
     # Score both axis sources on the training scans with the frames just fitted.
     for k in range(J):

@@ -52,9 +52,10 @@ from .template import CROSS_VALIDATED
 
 Progress = Callable[[str, int, int, dict], None]
 
-# Seconds the calibration takes per scan (a prediction on this CPU), with room for a busy one:
-# the time budget keeps this much back for it.
-_CALIBRATION_S_PER_SCAN = 0.12
+# Seconds the calibration takes per scan, with room for a busy CPU: the time budget keeps this
+# much back for it. A prediction and the part template's eight builds, each cross-validated
+# (opalign.train.calibrate): 0.5 to 1 s per scan on one core of this CPU.
+_CALIBRATION_S_PER_SCAN = 1.5
 _CALIBRATION_S_FIXED = 10.0
 
 
@@ -402,7 +403,7 @@ def frames_record(calibration) -> dict | None:
 
 def template_record(calibration) -> dict | None:
     """The calibration's part template for a model's record: what predict takes of the search,
-    the margins of its labels and of its cost, and the cross-validated figures behind them
+    the margins of its labels and of its cost, its units, and the cross-validated figures behind them
     (:data:`opalign.train.template.CROSS_VALIDATED`: mean part IoU and rotation error, degrees);
     None without one."""
     template = None if calibration is None else calibration.template
@@ -410,7 +411,8 @@ def template_record(calibration) -> dict | None:
         return None
     figures = template.cross_validated or {}
     return {"use_labels": template.use_labels, "use_poses": template.use_poses, "use_root": template.use_root,
-            "label_bias": template.label_bias, "search_bias": template.search_bias,
+            "label_bias": template.label_bias, "search_bias": template.search_bias, "units": template.units,
+            "cell_share": template.cell_share,
             **{f"cross_validated_{k}": [round(v, 3) for v in figures[k]] for k in CROSS_VALIDATED if k in figures}}
 
 

@@ -15,8 +15,12 @@ margin (:func:`part_labels`): a template pooled over instances blurs each moving
 space that other instances' root parts fill, so that most of a scan's points lie within a
 fraction of tau of two parts.
 
-Units: metres (scans are metric, SPEC section 1); canonical frame, rest state. Column vectors,
-x = R q + t.
+The template pools only the cells that a share of the training scans put points of a part in
+(:data:`CELL_SHARES`), and pools them in metres or in each scan's normalisation scale (:data:`UNITS`):
+which, the calibration says.
+
+Units: scans and what the search returns are metric (SPEC section 1); a template is in its
+``units``; canonical frame, rest state. Column vectors, x = R q + t.
 """
 
 from __future__ import annotations
@@ -32,6 +36,12 @@ from ..kernels.joints import rodrigues
 
 #: Template points kept per part (a seeded subsample of one point per grid cell).
 TEMPLATE_POINTS = 4096
+#: Shares tried (by the calibration) of the scans that must put points of a part in a template
+#: cell for the cell to be kept (:func:`build_template`). A depth camera's flying pixels (points
+#: strewn along the rays past a thin part's edges, labelled as the part: on baskets, 1 to 5 % of
+#: a handle's points lie up to 0.5 m off it) and the outskirts of a part that varies between
+#: instances fall in cells few scans share.
+CELL_SHARES = (0.05, 0.1, 0.2, 0.35)
 #: Grid cell, and the cost's length scale tau, as fractions of the template's largest extent.
 #: Of tau = 0.02, 0.04 and 0.08, the last gave the best cross-validated IoU on 6 of the 8
 #: shipped models tried (calibration figures, docs/results.md).
@@ -46,9 +56,11 @@ SEARCH_POINTS = 512
 #: the cross-validated rotation errors of the shipped models by 0.5 degrees at most.
 ROOT_ROUNDS, ROOT_STEPS, ROOT_WIDTH = 1, 5, 1.5
 #: The calibration's figures a template keeps (:class:`PartTemplate`'s cross_validated).
-CROSS_VALIDATED = ("iou", "rotation_deg", "labels_rotation_deg")
+CROSS_VALIDATED = ("iou", "rotation_deg", "labels_rotation_deg", "chosen", "trials")
 #: Share of the states' range added on each side of the training scans' range.
 STATE_PAD = 0.1
+#: A template's units (:class:`PartTemplate`).
+UNITS = ("metres", "scan")
 #: Two hinge clusters are two hypotheses when each holds this share of the training scans and
 #: their pivots (across the axis) are this far apart, as a fraction of the largest extent.
 MIN_HINGE_SHARE, MIN_HINGE_SEPARATION = 0.1, 0.05
@@ -63,7 +75,7 @@ def part_grid(points: np.ndarray, extent: float) -> NearestGrid:
 
 @dataclass
 class PartTemplate:
-    """What the articulation search needs of a category, in its canonical frame, metres.
+    """What the articulation search needs of a category, in its canonical frame and ``units``.
 
     parts: P arrays (M_p, 3) float32, each part's points at rest. axes[k] (H_k, 3) unit and
     pivots[k] (H_k, 3) float64: joint k's hinge hypotheses in its parent's frame (the axis signed
@@ -80,7 +92,11 @@ class PartTemplate:
     error, the latter under the part correspondence the labels give), or None. label_bias: the
     margin of :func:`part_labels` (in tau^2 of squared distance; positive favours the root
     part). search_bias (>= 0, tau^2): in the search's cost, a moving part explains a point only
-    where it lies nearer to it than the other parts by this margin.
+    where it lies nearer to it than the other parts by this margin. units: of the parts, pivots
+    and a prismatic joint's states, one of :data:`UNITS`: "metres", or "scan": each scan's
+    normalisation scale (the network's, :class:`opalign.data.normalise.Normalisation`), so that
+    instances of different sizes pool into one sharper template (:meth:`unit`). cell_share: the
+    share of :func:`build_template` its parts were kept at (a record; 0 keeps every cell).
     """
 
     parts: list
@@ -93,6 +109,8 @@ class PartTemplate:
     cross_validated: dict | None = None
     label_bias: float = 0.0
     search_bias: float = 0.0
+    units: str = "metres"
+    cell_share: float = 0.0
     _setup: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -100,6 +118,10 @@ class PartTemplate:
         """Largest side (metres) of the box around all parts."""
         allpts = np.concatenate(self.parts)
         return float((allpts.max(axis=0) - allpts.min(axis=0)).max())
+
+    def unit(self, scan_scale: float) -> float:
+        """Metres per template unit on a scan whose normalisation scale is ``scan_scale``."""
+        return float(scan_scale) if self.units == "scan" else 1.0
 
     def search_setup(self, category: Category) -> tuple[list[NearestGrid], float, list]:
         """(one :class:`NearestGrid` per part, tau, per joint and hinge the child -> parent
@@ -121,7 +143,8 @@ class PartTemplate:
                 "use_labels": bool(self.use_labels), "use_poses": bool(self.use_poses),
                 "use_root": bool(self.use_root),
                 "cross_validated": self.cross_validated, "label_bias": float(self.label_bias),
-                "search_bias": float(self.search_bias)}
+                "search_bias": float(self.search_bias), "units": self.units,
+                "cell_share": float(self.cell_share)}
 
     @classmethod
     def from_dict(cls, obj: dict, category: Category) -> "PartTemplate":
@@ -138,6 +161,9 @@ class PartTemplate:
                                                      if k in figures}
             # Templates calibrated before the margins existed took the nearest part outright.
             biases = float(obj.get("label_bias", 0.0)), float(obj.get("search_bias", 0.0))
+            # Templates calibrated before the other units existed are metric.
+            units = str(obj.get("units", "metres"))
+            share = float(obj.get("cell_share", 0.0))
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a part template ({err})") from None
         arrays = parts + axes + pivots + [states]
@@ -145,17 +171,28 @@ class PartTemplate:
                 or any(len(p) == 0 for p in parts) or any(len(a) == 0 or a.shape != c.shape
                                                           for a, c in zip(axes, pivots))
                 or not all(np.isfinite(a).all() for a in arrays) or not np.isfinite(biases).all()
-                or biases[1] < 0
+                or biases[1] < 0 or units not in UNITS or not 0.0 <= share <= 1.0
                 or not all(np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6) for a in axes)):
             raise BadInputError(f"the part template does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
-        return cls(parts, axes, pivots, states, *flags, figures, *biases)
+        return cls(parts, axes, pivots, states, *flags, figures, *biases, units, share)
 
 
-def _thin(points: np.ndarray, cell: float, n: int, rng: np.random.Generator) -> np.ndarray:
-    """(<= n, 3) float32: one point per occupied cell of side ``cell``, then at most n of them."""
-    _, first = np.unique(np.floor(points / cell).astype(np.int64), axis=0, return_index=True)
-    kept = points[np.sort(first)]
+def _thin(chunks: list, cell: float, n: int, rng: np.random.Generator, share: float) -> np.ndarray:
+    """(<= n, 3) float32: one point per cell of side ``cell`` that at least ``share`` of the
+    chunks (each scan's points of one part, (m, 3)) put points in, or as many as the most shared
+    cell where none reaches that, then at most n of them (seeded)."""
+    points = np.concatenate(chunks)
+    cells = np.floor(points / cell).astype(np.int64)
+    # One integer per cell, so that cells are counted and looked up as numbers.
+    low, span = cells.min(axis=0), np.ptp(cells, axis=0) + 1
+    keys = (cells[:, 0] - low[0]) * (span[1] * span[2]) + (cells[:, 1] - low[1]) * span[2] + cells[:, 2] - low[2]
+    bounds = np.cumsum([0] + [len(c) for c in chunks])
+    seen, scans = np.unique(np.concatenate([np.unique(keys[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]),
+                            return_counts=True)
+    _, first = np.unique(keys, return_index=True)
+    first = np.sort(first)
+    kept = points[first[np.isin(keys[first], seen[scans >= min(share * len(chunks), scans.max())])]]
     if len(kept) > n:
         kept = kept[np.sort(rng.choice(len(kept), n, replace=False))]
     return kept.astype(np.float32)
@@ -190,8 +227,11 @@ def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int, one:
 
 
 def build_template(category: Category, part_points: list, axes: np.ndarray, pivots: np.ndarray,
-                   states: np.ndarray, seed: int = 0) -> PartTemplate:
-    """The template of training scans' GT, canonical frame, metres.
+                   states: np.ndarray, seed: int = 0, units: str = "metres", cell_share: float = 0.0
+                   ) -> PartTemplate:
+    """The template of training scans' GT, canonical frame, in ``units`` (:class:`PartTemplate`),
+    each part's points those of the cells that at least ``cell_share`` of the scans put points of
+    it in (or as many as its most shared cell, where none reaches that; :data:`CELL_SHARES`).
 
     part_points: P lists of (m, 3) arrays, each scan's points of that part at rest; axes
     (S, J, 3) unit, signed like the nominal axes; pivots (S, J, 3) in the parent's frame; states
@@ -203,7 +243,8 @@ def build_template(category: Category, part_points: list, axes: np.ndarray, pivo
         raise BadInputError("a part template needs training points of every part")
     allpts = np.concatenate(pooled)
     extent = float((allpts.max(axis=0) - allpts.min(axis=0)).max())
-    parts = [_thin(p, CELL_FRACTION * extent, TEMPLATE_POINTS, rng) for p in pooled]
+    parts = [_thin([c for c in chunks if len(c)], CELL_FRACTION * extent, TEMPLATE_POINTS, rng, cell_share)
+             for chunks in part_points]
     hinge_axes, hinge_pivots = [], []
     ranges = np.zeros((category.num_joints, 2))
     for k in range(category.num_joints):
@@ -213,7 +254,7 @@ def build_template(category: Category, part_points: list, axes: np.ndarray, pivo
         lo, hi = float(states[:, k].min()), float(states[:, k].max())
         pad = STATE_PAD * max(hi - lo, 1e-6)
         ranges[k] = lo - pad, hi + pad
-    return PartTemplate(parts, hinge_axes, hinge_pivots, ranges)
+    return PartTemplate(parts, hinge_axes, hinge_pivots, ranges, units=units, cell_share=cell_share)
 
 
 def _motion(joint_type: str, axis: np.ndarray, pivot: np.ndarray, states: np.ndarray
@@ -236,10 +277,10 @@ class Articulation:
     """What the search found, scan frame. R (P, 3, 3), t (P, 3): part poses (the root's as
     given, or as refined); pivots, directions (J, 3), states (J,): the joints, direction signed
     like the template's axis; sqdist (P, n) float32: each observed point's squared distance to
-    each posed part (the grid's answers); labels (n,) int64: :func:`part_labels` of them with the
-    template's margin; cost: how badly the posed template explains the observed points, the
-    mean over them of 1 - exp(-d^2 / tau^2), d the distance to the nearest posed part (0 all
-    explained, 1 none)."""
+    each posed part (the grid's answers, squared template units); labels (n,) int64:
+    :func:`part_labels` of them with the template's margin; cost: how badly the posed template
+    explains the observed points, the mean over them of 1 - exp(-d^2 / tau^2), d the distance to
+    the nearest posed part (0 all explained, 1 none)."""
 
     R: np.ndarray
     t: np.ndarray
@@ -260,14 +301,16 @@ def part_labels(sqdist: np.ndarray, tau: float, bias: float) -> np.ndarray:
     return np.argmin(scaled, axis=0).astype(np.int64)
 
 
-def posed_sqdist(template: PartTemplate, category: Category, R: np.ndarray, t: np.ndarray, points: np.ndarray
-                 ) -> np.ndarray:
+def posed_sqdist(template: PartTemplate, category: Category, R: np.ndarray, t: np.ndarray, points: np.ndarray,
+                 scan_scale: float = 1.0) -> np.ndarray:
     """(P, n) float32: each observed point's (n, 3) squared distance to each template part posed
-    at R[p] (3, 3), t[p] (3,) (canonical -> scan frame; the grid's answers), for
-    :func:`part_labels` of parts posed otherwise than by the search."""
+    at R[p] (3, 3), t[p] (3,) (canonical -> scan frame; the grid's answers, in squared template
+    units), for :func:`part_labels` of parts posed otherwise than by the search. scan_scale:
+    the scan's normalisation scale (:meth:`PartTemplate.unit`)."""
     grids = template.search_setup(category)[0]
     x = np.asarray(points, dtype=np.float64)
-    return np.stack([grid.query(((x - t[p]) @ R[p]).astype(np.float32))[1] for p, grid in enumerate(grids)])
+    unit = template.unit(scan_scale)
+    return np.stack([grid.query((((x - t[p]) / unit) @ R[p]).astype(np.float32))[1] for p, grid in enumerate(grids)])
 
 
 def _search_rows(n: int) -> np.ndarray:
@@ -359,36 +402,41 @@ def _refine_root(template: PartTemplate, category: Category, R_root: np.ndarray,
 
 
 def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndarray, t_root: np.ndarray,
-                     points: np.ndarray, refine_root: bool = False, searched: Articulation | None = None
-                     ) -> Articulation:
+                     points: np.ndarray, refine_root: bool = False, searched: Articulation | None = None,
+                     scan_scale: float = 1.0) -> Articulation:
     """The search of the module docstring: points (n, 3) scan frame, metres; R_root (3, 3),
     t_root (3,): the root part's pose (canonical -> scan). Every joint's parent must come before
     its child in the category's joint order, the root being part 0. ``refine_root``: then
     ROOT_ROUNDS times, move the root by ICP of the posed template (:func:`_refine_root`) and
     search again from there. ``searched``: what this call without ``refine_root`` returned for
-    the same template, pose and points, whose search is then not run again."""
+    the same template, pose, points and scale, whose search is then not run again. scan_scale:
+    the scan's normalisation scale; the search runs in template units (:meth:`PartTemplate.unit`)
+    and what it returns is in metres, but for sqdist."""
     rounds = ROOT_ROUNDS if refine_root else 0
     if searched is not None and rounds == 0:
         return searched
+    scale = template.unit(scan_scale)
+    points = np.asarray(points, dtype=np.float64) / scale
+    t_root = np.asarray(t_root, dtype=np.float64) / scale
     if searched is None:
         M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)
     else:
         # The parts' motions into the root's frame, read back off their scan frame poses.
-        M_R, M_t = R_root.T @ searched.R, (searched.t - t_root) @ R_root
+        M_R, M_t = R_root.T @ searched.R, (searched.t / scale - t_root) @ R_root
     for _ in range(rounds):
         R_root, t_root = _refine_root(template, category, R_root, t_root, points, M_R, M_t)
         M_R, M_t, sqd, found = _search(template, category, R_root, t_root, points)
     J = category.num_joints
     pivots, directions, states = np.zeros((J, 3)), np.zeros((J, 3)), np.zeros(J)
     for k, (spec, (axis, pivot, state)) in enumerate(zip(category.joints, found)):
-        pivots[k] = R_root @ (M_R[spec.parent] @ pivot + M_t[spec.parent]) + t_root
+        pivots[k] = scale * (R_root @ (M_R[spec.parent] @ pivot + M_t[spec.parent]) + t_root)
         directions[k] = R_root @ (M_R[spec.parent] @ axis)
-        states[k] = state
+        states[k] = scale * state if spec.type == PRISMATIC else state
     tau = template.search_setup(category)[1]
     cost = float(np.mean(-np.expm1(-sqd.min(axis=0).astype(np.float64) / tau ** 2)))
-    return Articulation(R_root @ M_R, M_t @ R_root.T + t_root, pivots, directions, states, sqd,
+    return Articulation(R_root @ M_R, scale * (M_t @ R_root.T + t_root), pivots, directions, states, sqd,
                         part_labels(sqd, tau, template.label_bias), cost)
 
 
-__all__ = ["Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid", "part_labels",
-           "posed_sqdist"]
+__all__ = ["CELL_SHARES", "UNITS", "Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid",
+           "part_labels", "posed_sqdist"]

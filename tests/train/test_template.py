@@ -280,3 +280,65 @@ def test_a_search_margin_still_finds_the_door_and_round_trips():
     assert back.search_bias == 0.1
     with pytest.raises(BadInputError, match="does not fit"):
         PartTemplate.from_dict({**WASHER.to_dict(), "search_bias": -0.1}, cat)
+
+
+@settings(max_examples=10, deadline=None)
+@given(size=st.floats(0.3, 3.0), unit=st.floats(0.2, 2.0), seed=st.integers(0, 1000))
+def test_a_template_in_scan_units_fits_an_object_of_any_size_as_a_metric_one_fits_it_at_its_own(size, unit, seed):
+    # A drawer's template pooled in units of `unit` metres fits the object grown by `size`, given
+    # the scan's scale `size * unit`, as the metric template fits the object itself: the same
+    # labels, slide and pivot, in metres grown by `size`, and distances in template units.
+    cat, rng = get_category("drawer"), np.random.default_rng(seed)
+    cabinet = _box_surface([-0.25, -0.3, -0.25], [0.25, 0.3, 0.25], 5000, np.random.default_rng(3))
+    drawer = _box_surface([-0.2, 0.05, -0.22], [0.2, 0.25, 0.26], 3000, np.random.default_rng(4))
+    z, states = np.array([0.0, 0.0, 1.0]), np.linspace(0.0, 0.35, 30)[:, None]
+    metric = build_template(cat, [[cabinet], [drawer]], np.tile(z, (30, 1, 1)), np.zeros((30, 1, 3)), states)
+    scaled = build_template(cat, [[cabinet / unit], [drawer / unit]], np.tile(z, (30, 1, 1)), np.zeros((30, 1, 3)),
+                            states / unit, units="scan")
+    R, t = Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
+    x, _ = _observe([cabinet, drawer + 0.2 * z], R, t, rng)
+    plain = fit_articulation(metric, cat, R, t, x)
+    grown = fit_articulation(scaled, cat, R, size * t, size * x, scan_scale=size * unit)
+    assert scaled.unit(size * unit) == pytest.approx(size * unit) and metric.unit(size * unit) == 1.0
+    assert np.mean(grown.labels == plain.labels) > 0.99
+    assert grown.states[0] == pytest.approx(size * plain.states[0], rel=1e-3, abs=1e-6)
+    np.testing.assert_allclose(grown.t, size * plain.t, rtol=1e-6, atol=1e-6 * size)
+    np.testing.assert_allclose(grown.R, plain.R, atol=1e-9)
+    np.testing.assert_allclose(grown.sqdist, plain.sqdist / unit ** 2, rtol=1e-3, atol=1e-7 / unit ** 2)
+    posed = posed_sqdist(scaled, cat, grown.R, grown.t, size * x, size * unit)
+    np.testing.assert_allclose(posed, grown.sqdist, rtol=1e-4, atol=1e-8 / unit ** 2)
+    back = PartTemplate.from_dict(scaled.to_dict(), cat)
+    assert back.units == "scan" and PartTemplate.from_dict(metric.to_dict(), cat).units == "metres"
+    older = {k: v for k, v in scaled.to_dict().items() if k != "units"}
+    assert PartTemplate.from_dict(older, cat).units == "metres"  # saved before units existed
+    for broken in ({"units": "inches"}, {"cell_share": 1.5}):
+        with pytest.raises(BadInputError, match="does not fit"):
+            PartTemplate.from_dict({**scaled.to_dict(), **broken}, cat)
+    shared = build_template(cat, [[cabinet], [drawer]], np.tile(z, (30, 1, 1)), np.zeros((30, 1, 3)), states,
+                            cell_share=0.35)
+    assert PartTemplate.from_dict(shared.to_dict(), cat).cell_share == 0.35
+
+
+@settings(max_examples=25, deadline=None)
+@given(scans=st.integers(1, 12), share=st.sampled_from([0.0, 0.05, 0.2, 0.35, 1.0]), seed=st.integers(0, 10_000))
+def test_template_cells_are_those_enough_scans_share(scans, share, seed):
+    # Against a loop over the cells: a cell stays where at least `share` of the scans put points
+    # in it (or as many as in the most shared cell, where none reaches that); flying pixels seen
+    # by one scan go at any share that asks for more.
+    from opalign.train.template import _thin
+
+    rng = np.random.default_rng(seed)
+    cell = 0.1
+    surface = rng.uniform(-0.5, 0.5, (40, 3))
+    chunks = [np.concatenate([surface[rng.random(40) < 0.7] + rng.uniform(-0.01, 0.01, (1, 3)),
+                              rng.uniform(-3.0, 3.0, (rng.integers(0, 4), 3))]) for _ in range(scans)]
+    chunks = [c for c in chunks if len(c)]
+    owners = {}
+    for i, chunk in enumerate(chunks):
+        for key in map(tuple, np.floor(chunk / cell).astype(np.int64)):
+            owners.setdefault(key, set()).add(i)
+    most = max(len(v) for v in owners.values())
+    expected = {key for key, v in owners.items() if len(v) >= min(share * len(chunks), most)}
+    kept = _thin(chunks, cell, 10**6, rng, share)
+    got = [tuple(k) for k in np.floor(kept.astype(np.float64) / cell).astype(np.int64)]
+    assert len(got) == len(set(got)) and set(got) == expected
