@@ -86,6 +86,7 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
     from scipy.spatial import cKDTree
 
     from ..kernels import icosahedral_rotations, knn, nearest_neighbour, rodrigues, select_anchor
+    from ..kernels.grid import pair_costs
     from ..train.template import TAU_FRACTION, TEMPLATE_POINTS, part_grid
 
     cores = len(os.sched_getaffinity(0))
@@ -178,6 +179,20 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
         _median_ms(lambda: grid.motion_costs(queries, floor, turns, offsets, tau), repeats),
         "scipy cKDTree query (prebuilt), 32 queries",
         _median_ms(tree_costs, repeats),
+    ))
+
+    # Two moving parts' coarse states searched as pairs (a basket's handles): 32 x 32 pairs.
+    sqdist = np.stack([grid.query(queries @ r)[1] for r in turns])
+
+    def numpy_pairs():
+        nearest = np.minimum(np.minimum(floor[None, None], sqdist[:, None]), sqdist[None, :])
+        return (1 - np.exp(-nearest.astype(np.float64) / tau ** 2)).sum(axis=-1)
+
+    rows.append(_row(
+        f"pair costs 32 x 32 states x {len(queries)} points",
+        _median_ms(lambda: pair_costs(floor, sqdist, sqdist, tau), repeats),
+        "numpy broadcast min + exp",
+        _median_ms(numpy_pairs, repeats),
     ))
     return rows
 

@@ -70,6 +70,44 @@ def _motion_costs(queries, floor, rotations, offsets, origin, inv_cell, nearest,
     return out
 
 
+@njit(parallel=True, cache=True, fastmath=True)
+def _pair_costs(floor, d_a, d_b, inv_tau2):
+    n = floor.shape[0]
+    # 1 - exp(-min(f, a, b) / tau^2) = 1 - max(exp(-f / tau^2), ...): the exponentials once each.
+    e_f = np.exp(-floor.astype(np.float64) * inv_tau2)
+    e_a = np.exp(-d_a.astype(np.float64) * inv_tau2)
+    e_b = np.exp(-d_b.astype(np.float64) * inv_tau2)
+    out = np.empty((d_a.shape[0], d_b.shape[0]), dtype=np.float64)
+    for a in prange(d_a.shape[0]):
+        for b in range(d_b.shape[0]):
+            total = 0.0
+            for i in range(n):
+                total += 1.0 - max(e_f[i], e_a[a, i], e_b[b, i])
+            out[a, b] = total
+    return out
+
+
+def pair_costs(floor, sqdist_a, sqdist_b, tau: float) -> np.ndarray:
+    """(A, B) float64: the truncated chamfer cost (module docstring) of each pair of a candidate
+    of one part and a candidate of another, every query row going to whichever explains it best:
+    ``sum_i 1 - exp(-min(floor_i, sqdist_a[a, i], sqdist_b[b, i]) / tau^2)``. floor (n,) squared
+    distances to the other parts (inf: none); sqdist_a (A, n), sqdist_b (B, n) each candidate's
+    squared distances, all non-negative; tau > 0."""
+    floor = np.ascontiguousarray(floor, dtype=np.float32)
+    n = floor.shape[0]
+    if floor.ndim != 1 or np.isnan(floor).any() or (floor < 0).any():
+        raise ShapeError("floor", "(n,) of non-negative squared distances", floor.shape)
+    arrays = []
+    for name, d in (("sqdist_a", sqdist_a), ("sqdist_b", sqdist_b)):
+        d = np.ascontiguousarray(d, dtype=np.float32)
+        if d.ndim != 2 or d.shape[1] != n or np.isnan(d).any() or (d < 0).any():
+            raise ShapeError(name, f"(K, {n}) of non-negative squared distances", d.shape)
+        arrays.append(d)
+    if not (np.isfinite(tau) and tau > 0):
+        raise BadInputError(f"tau must be a positive length, not {tau}")
+    return _pair_costs(floor, *arrays, np.float32(1.0 / (tau * tau)))
+
+
 class NearestGrid:
     """A nearest-point grid over points (M, 3): cells of side ``cell`` over the points' box
     widened by ``margin`` on every side, each holding the point of the occupied cell nearest to
@@ -121,4 +159,4 @@ class NearestGrid:
                              self.points, np.float32(1.0 / (tau * tau)))
 
 
-__all__ = ["NearestGrid"]
+__all__ = ["NearestGrid", "pair_costs"]

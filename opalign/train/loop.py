@@ -54,8 +54,8 @@ Progress = Callable[[str, int, int, dict], None]
 
 # Seconds the calibration takes per scan, with room for a busy CPU: the time budget keeps this
 # much back for it. A prediction and the part template's eight builds, each cross-validated
-# (opalign.train.calibrate): 0.5 to 1 s per scan on one core of this CPU.
-_CALIBRATION_S_PER_SCAN = 1.5
+# (opalign.train.calibrate): 0.5 to 1.7 s per scan on one core of this CPU.
+_CALIBRATION_S_PER_SCAN = 2.0
 _CALIBRATION_S_FIXED = 10.0
 
 

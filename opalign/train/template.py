@@ -31,7 +31,7 @@ import numpy as np
 
 from ..categories import PRISMATIC, Category
 from ..errors import BadInputError
-from ..kernels.grid import NearestGrid
+from ..kernels.grid import NearestGrid, pair_costs
 from ..kernels.joints import rodrigues
 
 #: Template points kept per part (a seeded subsample of one point per grid cell).
@@ -334,32 +334,61 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
     sqd[0] = grids[0].query(q)[1]
     found = [None] * J
 
-    def costs(k: int, floor: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
-        # Joint k's child moved by the motions (R, t) into its parent's frame, then the root's.
+    def moved(k: int, R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # Joint k's child motions (R, t) into its parent's frame, then the root's, inverted: what
+        # carries the observed points into the child's frame.
         spec = category.joints[k]
-        R = M_R[spec.parent] @ R
-        t = t @ M_R[spec.parent].T + M_t[spec.parent]
-        return grids[spec.child].motion_costs(q_search, floor, *_inverse(R, t), tau)
+        return _inverse(M_R[spec.parent] @ R, t @ M_R[spec.parent].T + M_t[spec.parent])
 
-    for _ in range(ROUNDS if J > 1 else 1):
+    def costs(k: int, floor: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return grids[category.joints[k].child].motion_costs(q_search, floor, *moved(k, R, t), tau)
+
+    def lowered(floor: np.ndarray) -> np.ndarray:
+        # The margin's cost, sum 1 - exp(-min(floor, d^2 + b tau^2) / tau^2), is the plain cost
+        # with the floor lowered by b tau^2 (clipped at zero), times exp(-b), plus a constant.
+        return np.maximum(floor - np.float32(template.search_bias * tau ** 2), np.float32(0.0))
+
+    def place(k: int, axis: np.ndarray, pivot: np.ndarray, state: float) -> None:
+        spec = category.joints[k]
+        found[k] = (axis, pivot, state)
+        R, t = _motion(spec.type, axis, pivot, np.array([state]))
+        M_R[spec.child] = M_R[spec.parent] @ R[0]
+        M_t[spec.child] = M_R[spec.parent] @ t[0] + M_t[spec.parent]
+        R_inv, t_inv = _inverse(M_R[spec.child][None], M_t[spec.child][None])
+        sqd[spec.child] = grids[spec.child].query(q @ R_inv[0].T + t_inv[0])[1]
+
+    def coarse_state(k: int, h: int, i: int) -> float:
+        lo, hi = template.states[k]
+        return lo + i * (hi - lo) / (COARSE_STATES - 1)
+
+    # Two moving parts on the root start from the best pair of their coarse states: searched in
+    # turn, the first would take the second's points where they fit it (a basket's front handle
+    # folded onto the back one) and the second settle wherever is left.
+    start = None
+    if J == 2 and all(spec.parent == 0 for spec in category.joints):
+        sqdists = []
         for k, spec in enumerate(category.joints):
-            floor = np.delete(sqd[:, rows], spec.child, axis=0).min(axis=0)
-            # The margin's cost, sum 1 - exp(-min(floor, d^2 + b tau^2) / tau^2), is the plain cost
-            # with the floor lowered by b tau^2 (clipped at zero), times exp(-b), plus a constant.
-            floor = np.maximum(floor - np.float32(template.search_bias * tau ** 2), np.float32(0.0))
-            tried = [costs(k, floor, *motions) for motions in coarse[k]]
-            h, i = np.unravel_index(int(np.argmin(tried)), (len(tried), COARSE_STATES))
+            R_inv, t_inv = zip(*(moved(k, *motions) for motions in coarse[k]))
+            x = np.einsum("kij,nj->kni", np.concatenate(R_inv), q_search) + np.concatenate(t_inv)[:, None]
+            sqdists.append(grids[spec.child].query(x.reshape(-1, 3).astype(np.float32))[1].reshape(len(x), -1))
+        pairs = pair_costs(lowered(sqd[0, rows]), *sqdists, tau)
+        best = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
+        start = [divmod(int(b), COARSE_STATES) for b in best]
+        for k, (h, i) in enumerate(start):
+            place(k, template.axes[k][h], template.pivots[k][h], coarse_state(k, h, i))
+
+    for r in range(ROUNDS if J > 1 else 1):
+        for k, spec in enumerate(category.joints):
+            floor = lowered(np.delete(sqd[:, rows], spec.child, axis=0).min(axis=0))
+            if r == 0 and start is not None:
+                h, i = start[k]
+            else:
+                tried = [costs(k, floor, *motions) for motions in coarse[k]]
+                h, i = np.unravel_index(int(np.argmin(tried)), (len(tried), COARSE_STATES))
             axis, pivot = template.axes[k][h], template.pivots[k][h]
-            lo, hi = template.states[k]
-            step = (hi - lo) / (COARSE_STATES - 1)
-            fine = lo + i * step + np.linspace(-step, step, FINE_STATES)
-            state = float(fine[int(np.argmin(costs(k, floor, *_motion(spec.type, axis, pivot, fine))))])
-            found[k] = (axis, pivot, state)
-            R, t = _motion(spec.type, axis, pivot, np.array([state]))
-            M_R[spec.child] = M_R[spec.parent] @ R[0]
-            M_t[spec.child] = M_R[spec.parent] @ t[0] + M_t[spec.parent]
-            R_inv, t_inv = _inverse(M_R[spec.child][None], M_t[spec.child][None])
-            sqd[spec.child] = grids[spec.child].query(q @ R_inv[0].T + t_inv[0])[1]
+            step = (template.states[k][1] - template.states[k][0]) / (COARSE_STATES - 1)
+            fine = coarse_state(k, h, i) + np.linspace(-step, step, FINE_STATES)
+            place(k, axis, pivot, float(fine[int(np.argmin(costs(k, floor, *_motion(spec.type, axis, pivot, fine))))]))
     return M_R, M_t, sqd, found
 
 

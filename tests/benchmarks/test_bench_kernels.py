@@ -12,8 +12,10 @@ def test_kernel_bench_rows_and_table():
     assert any(k.startswith("anchor selection 60 x 1024 x 1024") for k in kernels)
     assert any(k.startswith("knn k=64") for k in kernels)
     assert any(k.startswith("articulation costs 32 states") for k in kernels)
+    assert any(k.startswith("pair costs 32 x 32 states") for k in kernels)
     peers = {r["peer"] for r in rows}
-    for peer in ("open3d", "cKDTree, 60 queries", "torch.cdist batched", "query(k=65)", "torch.cdist + min"):
+    for peer in ("open3d", "cKDTree, 60 queries", "torch.cdist batched", "query(k=65)", "torch.cdist + min",
+                 "numpy broadcast"):
         assert any(peer in p for p in peers), peer
     for r in rows:
         assert set(r) == {"kernel", "opalign_ms", "peer", "peer_ms", "ratio"}

@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
-from opalign.kernels.grid import NearestGrid
+from opalign.kernels.grid import NearestGrid, pair_costs
 
 BOUND = 2.0 * np.sqrt(3.0)  # the module docstring's bound, in cells
 
@@ -111,3 +111,30 @@ def test_grid_refuses_bad_input():
         grid.motion_costs(points, np.zeros(4), np.eye(3)[None], np.zeros((2, 3)), 0.1)
     with pytest.raises(BadInputError, match="tau"):
         grid.motion_costs(points, np.zeros(4), np.eye(3)[None], np.zeros((1, 3)), 0.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(1, 60), A=st.integers(1, 9), B=st.integers(1, 9), tau=st.floats(0.01, 2.0),
+       seed=st.integers(0, 10_000), no_floor=st.booleans())
+def test_pair_costs_equal_the_numpy_reference(n, A, B, tau, seed, no_floor):
+    rng = np.random.default_rng(seed)
+    # Ties, zeros and infinite floors included: each row takes the smallest of its three.
+    floor = np.full(n, np.inf, np.float32) if no_floor else rng.choice([0.0, 0.01, 0.5, np.inf], n).astype(np.float32)
+    d_a = rng.choice([0.0, 0.01, 0.5, 3.0], (A, n)).astype(np.float32) * rng.uniform(0.5, 1.0, (A, n)).astype(np.float32)
+    d_b = rng.uniform(0.0, 1.0, (B, n)).astype(np.float32)
+    d_b[:, ::3] = d_a[0, ::3]
+    nearest = np.minimum(np.minimum(floor[None, None], d_a[:, None]), d_b[None, :]).astype(np.float64)
+    expected = (1.0 - np.exp(-nearest / tau ** 2)).sum(axis=-1)
+    np.testing.assert_allclose(pair_costs(floor, d_a, d_b, tau), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_pair_costs_refuse_bad_input():
+    good = np.zeros((2, 4), np.float32)
+    with pytest.raises(ShapeError, match="floor"):
+        pair_costs(np.full(4, np.nan), good, good, 0.1)
+    with pytest.raises(ShapeError, match="sqdist_b"):
+        pair_costs(np.zeros(4), good, np.zeros((2, 3)), 0.1)
+    with pytest.raises(ShapeError, match="sqdist_a"):
+        pair_costs(np.zeros(4), -np.ones((2, 4)), good, 0.1)
+    with pytest.raises(BadInputError, match="tau"):
+        pair_costs(np.zeros(4), good, good, 0.0)
