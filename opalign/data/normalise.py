@@ -175,11 +175,13 @@ def sample_indices(n_points: int, n: int, seed: int = 0) -> np.ndarray:
 
 
 def propagate_labels(
-    points_sampled: np.ndarray, labels_sampled: np.ndarray, points_all: np.ndarray
+    points_sampled: np.ndarray, labels_sampled: np.ndarray, points_all: np.ndarray, rows: np.ndarray | None = None
 ) -> np.ndarray:
     """The label of each of ``points_all`` (N, 3): that of its nearest sampled point.
 
     points_sampled (S, 3) float, labels_sampled (S,) int, points_all (N, 3) float, one frame.
+    rows (S,) int or None: each sampled point's row in points_all, which then takes its label
+    directly (its nearest sampled point is itself), so that only the other points are queried.
     Returns (N,) int64. The query runs in chunks, so N may be millions.
     """
     points_sampled = np.asarray(points_sampled)
@@ -196,13 +198,31 @@ def propagate_labels(
     points_sampled = np.asarray(points_sampled, dtype=np.float64)
     if not np.isfinite(points_sampled).all():
         raise BadInputError("points_sampled has NaN or infinite coordinates")
-    tree = cKDTree(points_sampled)
     labels_sampled = labels_sampled.astype(np.int64, copy=False)
     labels = np.empty(points_all.shape[0], dtype=np.int64)
+    queried = None
+    if rows is not None:
+        rows = np.asarray(rows)
+        if rows.shape != labels_sampled.shape or rows.dtype.kind not in "iu" or (
+                len(rows) and (rows.min() < 0 or rows.max() >= len(labels))):
+            raise ShapeError("rows", f"({len(labels_sampled)},) rows of points_all", rows.shape)
+        labels[rows] = labels_sampled
+        queried = np.ones(points_all.shape[0], dtype=bool)
+        queried[rows] = False
+    tree = None
     for start in range(0, points_all.shape[0], _CHUNK):
         chunk = np.asarray(points_all[start : start + _CHUNK], dtype=np.float64)
         if not np.isfinite(chunk).all():
             raise BadInputError("points_all has NaN or infinite coordinates")
+        if queried is not None:
+            ask = queried[start : start + chunk.shape[0]]
+            if not ask.any():
+                continue
+            chunk = chunk[ask]
+        tree = cKDTree(points_sampled) if tree is None else tree
         _, nearest = tree.query(chunk, k=1, workers=-1 if chunk.shape[0] >= _PARALLEL_QUERY else 1)
-        labels[start : start + chunk.shape[0]] = labels_sampled[nearest]
+        if queried is None:
+            labels[start : start + chunk.shape[0]] = labels_sampled[nearest]
+        else:
+            labels[start : start + len(ask)][ask] = labels_sampled[nearest]
     return labels

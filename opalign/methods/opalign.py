@@ -114,7 +114,7 @@ class OPAlignMethod(Method):
             t0 = time.perf_counter()
             parts, joints, labels_sample = assemble(self.calibration_, self.category_spec, obs)
             t1 = time.perf_counter()
-        labels = propagate_labels(obs.sample, labels_sample, points)
+        labels = propagate_labels(obs.sample, labels_sample, points, obs.rows)
         t2 = time.perf_counter()
         timing = dict(obs.timing_ms)
         timing.update(calibrate=(t1 - t0) * 1e3, segment=(t2 - t1) * 1e3, total=(t2 - start) * 1e3)

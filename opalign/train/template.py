@@ -262,7 +262,7 @@ def _motion(joint_type: str, axis: np.ndarray, pivot: np.ndarray, states: np.nda
     """(R (K, 3, 3), t (K, 3)): the child-to-parent motion x = R q + t at each state (K,)."""
     if joint_type == PRISMATIC:
         return np.broadcast_to(np.eye(3), (len(states), 3, 3)).copy(), states[:, None] * axis
-    R = rodrigues(np.broadcast_to(axis, (len(states), 3)), states)
+    R = rodrigues(axis, states)
     return R, pivot - R @ pivot
 
 

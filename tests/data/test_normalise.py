@@ -273,6 +273,26 @@ def test_propagate_labels_gives_sampled_points_their_own_label(monkeypatch):
     np.testing.assert_array_equal(labels, expected)
 
 
+@SETTINGS
+@given(seeds, st.integers(1, 400), st.integers(1, 500))
+def test_propagate_labels_given_the_sampled_rows_queries_only_the_others(seed, num_all, num_sampled):
+    # As many samples as points or more (every point sampled, some twice), or fewer: the same
+    # labels as the nearest-point rule, in chunks too.
+    rng = np.random.default_rng(seed)
+    points_all = rng.normal(size=(num_all, 3))
+    chosen = sample_indices(num_all, num_sampled, seed)
+    labels_all = rng.integers(0, 3, size=num_all)
+    labels = propagate_labels(points_all[chosen], labels_all[chosen], points_all, chosen)
+    np.testing.assert_array_equal(labels, brute_force_labels(points_all[chosen], labels_all[chosen], points_all))
+    np.testing.assert_array_equal(labels, propagate_labels(points_all[chosen], labels_all[chosen], points_all))
+    with pytest.raises(ShapeError, match="rows"):
+        propagate_labels(points_all[chosen], labels_all[chosen], points_all, chosen + num_all)
+    bad = points_all.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(BadInputError, match="NaN"):
+        propagate_labels(points_all[chosen], labels_all[chosen], bad, chosen)
+
+
 def test_propagate_labels_with_duplicated_samples():
     """Sampling with replacement repeats points (with the same label): still well defined."""
     rng = np.random.default_rng(1)
