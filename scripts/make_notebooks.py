@@ -442,7 +442,10 @@ TRAINING = [
     classifier that reads what the points show) and the articulation search: `predict` takes the
     corrections, the search's moving-part poses, its refinement of the root pose and the labels
     of the template posed where the parts are output (with the margins that served the training
-    scans best) only where each helped. `predict` applies exactly this.
+    scans best) only where each helped. The template itself is built eight ways (in metres or in
+    each scan's normalisation scale, keeping the cells that 5 to 35 % of the training scans put
+    points of a part in), everything above fitted for each, and the best kept. `predict`
+    applies exactly this.
     """),
     code("""
     from opalign.categories import get_category
@@ -477,6 +480,8 @@ TRAINING = [
         print(f"predict takes the template's labels: {template.use_labels} (margin {template.label_bias:g} tau^2), "
               f"its poses: {template.use_poses} (search margin {template.search_bias:g}), "
               f"its root refinement: {template.use_root}")
+        print(f"template built in {template.units} units, of the cells at least {template.cell_share:.0%} "
+              f"of the training scans share")
     """),
     md("""
     ## 4. Evaluate on the test split

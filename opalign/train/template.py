@@ -8,16 +8,17 @@ of a few hinges it turns about). The search tries them all: each child part of a
 pooled from the training scans' GT parts in the canonical frame (the calibration, the only GT
 reader, builds it), is moved through a grid of states about each hinge hypothesis, and the
 state whose moved template explains the observed points best (a truncated chamfer cost,
-:mod:`opalign.kernels.grid`) wins; a finer grid around it follows, and with several joints each is
-searched twice in turn, so that two moving parts settle together. Each observed point then takes the
-label of the part that explains it best, a moving part only where it is nearer by a calibrated
-margin (:func:`part_labels`): a template pooled over instances blurs each moving part into the
-space that other instances' root parts fill, so that most of a scan's points lie within a
-fraction of tau of two parts.
+:mod:`opalign.kernels.grid`) wins; a finer grid around it follows. Two moving parts on the root
+start from the best pair of their coarse states (:func:`opalign.kernels.grid.pair_costs`), and
+with several joints each is searched twice in turn, so that the moving parts settle together.
+Each observed point then takes the label of the part that explains it best, a moving part only
+where it is nearer by a calibrated margin (:func:`part_labels`): a template pooled over
+instances blurs each moving part into the space that other instances' root parts fill, so that
+most of a scan's points lie within a fraction of tau of two parts.
 
 The template pools only the cells that a share of the training scans put points of a part in
-(:data:`CELL_SHARES`), and pools them in metres or in each scan's normalisation scale (:data:`UNITS`):
-which, the calibration says.
+(:data:`CELL_SHARES`), in metres or in each scan's normalisation scale (:data:`UNITS`): which
+share and units, the calibration says.
 
 Units: scans and what the search returns are metric (SPEC section 1); a template is in its
 ``units``; canonical frame, rest state. Column vectors, x = R q + t.
@@ -357,7 +358,7 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
         R_inv, t_inv = _inverse(M_R[spec.child][None], M_t[spec.child][None])
         sqd[spec.child] = grids[spec.child].query(q @ R_inv[0].T + t_inv[0])[1]
 
-    def coarse_state(k: int, h: int, i: int) -> float:
+    def coarse_state(k: int, i: int) -> float:
         lo, hi = template.states[k]
         return lo + i * (hi - lo) / (COARSE_STATES - 1)
 
@@ -369,13 +370,13 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
         sqdists = []
         for k, spec in enumerate(category.joints):
             R_inv, t_inv = zip(*(moved(k, *motions) for motions in coarse[k]))
-            x = np.einsum("kij,nj->kni", np.concatenate(R_inv), q_search) + np.concatenate(t_inv)[:, None]
-            sqdists.append(grids[spec.child].query(x.reshape(-1, 3).astype(np.float32))[1].reshape(len(x), -1))
+            at = np.einsum("kij,nj->kni", np.concatenate(R_inv), q_search) + np.concatenate(t_inv)[:, None]
+            sqdists.append(grids[spec.child].query(at.reshape(-1, 3).astype(np.float32))[1].reshape(len(at), -1))
         pairs = pair_costs(lowered(sqd[0, rows]), *sqdists, tau)
         best = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
         start = [divmod(int(b), COARSE_STATES) for b in best]
         for k, (h, i) in enumerate(start):
-            place(k, template.axes[k][h], template.pivots[k][h], coarse_state(k, h, i))
+            place(k, template.axes[k][h], template.pivots[k][h], coarse_state(k, i))
 
     for r in range(ROUNDS if J > 1 else 1):
         for k, spec in enumerate(category.joints):
@@ -387,7 +388,7 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
                 h, i = np.unravel_index(int(np.argmin(tried)), (len(tried), COARSE_STATES))
             axis, pivot = template.axes[k][h], template.pivots[k][h]
             step = (template.states[k][1] - template.states[k][0]) / (COARSE_STATES - 1)
-            fine = coarse_state(k, h, i) + np.linspace(-step, step, FINE_STATES)
+            fine = coarse_state(k, i) + np.linspace(-step, step, FINE_STATES)
             place(k, axis, pivot, float(fine[int(np.argmin(costs(k, floor, *_motion(spec.type, axis, pivot, fine))))]))
     return M_R, M_t, sqd, found
 
