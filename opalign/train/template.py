@@ -89,8 +89,10 @@ class PartTemplate:
     calibration's figures behind those choices, {"iou": [network, search, search with the root
     refined, template posed at the network's parts], "rotation_deg": [network, search, search
     with the root refined, each with the labels it would take], "labels_rotation_deg": [the
-    parts output under the network's labels, under the template's]} (mean part IoU and rotation
-    error, the latter under the part correspondence the labels give), or None. label_bias: the
+    parts output under the network's labels, under the template's], "chosen": [IoU, rotation of
+    what predict outputs], "trials": [each template build's IoU points less rotation degrees,
+    the calibration's ways of building it in order]} (mean part IoU and rotation error, the
+    latter under the part correspondence the labels give), or None. label_bias: the
     margin of :func:`part_labels` (in tau^2 of squared distance; positive favours the root
     part). search_bias (>= 0, tau^2): in the search's cost, a moving part explains a point only
     where it lies nearer to it than the other parts by this margin. units: of the parts, pivots
