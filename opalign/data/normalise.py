@@ -200,29 +200,24 @@ def propagate_labels(
         raise BadInputError("points_sampled has NaN or infinite coordinates")
     labels_sampled = labels_sampled.astype(np.int64, copy=False)
     labels = np.empty(points_all.shape[0], dtype=np.int64)
-    queried = None
+    queried = np.ones(points_all.shape[0], dtype=bool)
     if rows is not None:
         rows = np.asarray(rows)
         if rows.shape != labels_sampled.shape or rows.dtype.kind not in "iu" or (
                 len(rows) and (rows.min() < 0 or rows.max() >= len(labels))):
             raise ShapeError("rows", f"({len(labels_sampled)},) rows of points_all", rows.shape)
         labels[rows] = labels_sampled
-        queried = np.ones(points_all.shape[0], dtype=bool)
         queried[rows] = False
     tree = None
     for start in range(0, points_all.shape[0], _CHUNK):
         chunk = np.asarray(points_all[start : start + _CHUNK], dtype=np.float64)
         if not np.isfinite(chunk).all():
             raise BadInputError("points_all has NaN or infinite coordinates")
-        if queried is not None:
-            ask = queried[start : start + chunk.shape[0]]
-            if not ask.any():
-                continue
-            chunk = chunk[ask]
+        ask = queried[start : start + chunk.shape[0]]
+        if not ask.any():
+            continue
         tree = cKDTree(points_sampled) if tree is None else tree
-        _, nearest = tree.query(chunk, k=1, workers=-1 if chunk.shape[0] >= _PARALLEL_QUERY else 1)
-        if queried is None:
-            labels[start : start + chunk.shape[0]] = labels_sampled[nearest]
-        else:
-            labels[start : start + len(ask)][ask] = labels_sampled[nearest]
+        asked = chunk if ask.all() else chunk[ask]
+        _, nearest = tree.query(asked, k=1, workers=-1 if asked.shape[0] >= _PARALLEL_QUERY else 1)
+        labels[start : start + chunk.shape[0]][ask] = labels_sampled[nearest]
     return labels

@@ -60,3 +60,15 @@ def rotation_matrices(name: str, array, dtype=np.float64) -> np.ndarray:
     if out.ndim < 2 or out.shape[-2:] != (3, 3):
         raise ShapeError(name, "(..., 3, 3)", np.shape(array))
     return out
+
+
+def squared_distances(name: str, array, shape: tuple) -> np.ndarray:
+    """float32 C-contiguous squared distances of ``shape`` (None: any length on that axis), each
+    >= 0 or inf (no part there), none NaN."""
+    out = np.ascontiguousarray(array, dtype=np.float32)
+    if (out.ndim != len(shape) or any(want is not None and got != want for got, want in zip(out.shape, shape))
+            or np.isnan(out).any() or (out < 0).any()):
+        dims = ", ".join("K" if want is None else str(want) for want in shape)
+        raise ShapeError(name, f"({dims}{',' if len(shape) == 1 else ''}) of non-negative squared distances",
+                         out.shape)
+    return out

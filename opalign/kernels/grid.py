@@ -93,16 +93,10 @@ def pair_costs(floor, sqdist_a, sqdist_b, tau: float) -> np.ndarray:
     ``sum_i 1 - exp(-min(floor_i, sqdist_a[a, i], sqdist_b[b, i]) / tau^2)``. floor (n,) squared
     distances to the other parts (inf: none); sqdist_a (A, n), sqdist_b (B, n) each candidate's
     squared distances, all non-negative; tau > 0."""
-    floor = np.ascontiguousarray(floor, dtype=np.float32)
+    floor = _checks.squared_distances("floor", floor, (None,))
     n = floor.shape[0]
-    if floor.ndim != 1 or np.isnan(floor).any() or (floor < 0).any():
-        raise ShapeError("floor", "(n,) of non-negative squared distances", floor.shape)
-    arrays = []
-    for name, d in (("sqdist_a", sqdist_a), ("sqdist_b", sqdist_b)):
-        d = np.ascontiguousarray(d, dtype=np.float32)
-        if d.ndim != 2 or d.shape[1] != n or np.isnan(d).any() or (d < 0).any():
-            raise ShapeError(name, f"(K, {n}) of non-negative squared distances", d.shape)
-        arrays.append(d)
+    arrays = [_checks.squared_distances(name, d, (None, n)) for name, d in (("sqdist_a", sqdist_a),
+                                                                              ("sqdist_b", sqdist_b))]
     if not (np.isfinite(tau) and tau > 0):
         raise BadInputError(f"tau must be a positive length, not {tau}")
     return _pair_costs(floor, *arrays, np.float32(1.0 / (tau * tau)))
@@ -144,9 +138,7 @@ class NearestGrid:
         motions. queries (n, 3); floor (n,) squared distances to the other parts (inf: none);
         rotations (K, 3, 3); offsets (K, 3); tau > 0 the cost's length scale."""
         queries = _checks.points("queries", queries)
-        floor = np.ascontiguousarray(floor, dtype=np.float32)
-        if floor.shape != (queries.shape[0],) or np.isnan(floor).any() or (floor < 0).any():
-            raise ShapeError("floor", f"({queries.shape[0]},) of non-negative squared distances", floor.shape)
+        floor = _checks.squared_distances("floor", floor, (queries.shape[0],))
         rotations = _checks.float_array("rotations", rotations)
         offsets = _checks.float_array("offsets", offsets)
         if rotations.ndim != 3 or rotations.shape[1:] != (3, 3):

@@ -67,7 +67,8 @@ from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
 from ..eval.metrics import best_permutation, direction_error_deg, matched_part_ious, rotation_error_deg
 from ..methods.base import JointEstimate, PartPose
 from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, grouped_folds, part_geometry
-from .template import CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, part_labels, posed_sqdist
+from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
+                       posed_sqdist)
 from .boxframe import align_to_faces, surface_normals
 from .turns import turn_features
 from .views import TEMPLATE_WEIGHTS, ViewPrior
@@ -589,7 +590,8 @@ def _fit_label_bias(sqdists: list, taus: Sequence[float], labels_gt, fold: np.nd
 def _mean_rotation(labels: list, R: list, labels_gt, R_gt: np.ndarray, P: int) -> float:
     """Mean part rotation error (degrees) of the scans' outputs (labels (n,), R (P, 3, 3)), each
     scored as the evaluation scores it (:func:`_scored`)."""
-    return float(np.mean([_scored(lab, rot, gt, R_true, P)[1] for lab, rot, gt, R_true in zip(labels, R, labels_gt, R_gt)]))
+    return float(np.mean([_scored(lab, rot, gt, R_true, P)[1]
+                          for lab, rot, gt, R_true in zip(labels, R, labels_gt, R_gt)]))
 
 
 def _fit_search_bias(cat: Category, observations, R_gt: np.ndarray, labels_gt, fold: np.ndarray, templates: dict,
@@ -779,11 +781,6 @@ def _joints_in(cat: Category, joints: tuple, scales: np.ndarray) -> tuple:
     return axes, pivots / scales[:, None, None], np.where(prismatic, states / scales[:, None], states)
 
 
-def _scan_units(observations, units: str) -> np.ndarray:
-    """(S,) metres per template unit of each training scan for a template in ``units``."""
-    return np.array([o.norm.scale if units == "scan" else 1.0 for o in observations])
-
-
 def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, seed: int, units: str,
                  cell_share: float) -> PartTemplate:
     """The part template of the scans ``rows`` (:func:`build_template`): points,
@@ -854,7 +851,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         # cross-validated outputs score best are kept.
         trials = []
         for units in units_tried:
-            scales = _scan_units(observations, units)
+            scales = np.array([metres_per_unit(units, o.norm.scale) for o in observations])
             points = _template_points(cat, scans, R_gt, scales)
             in_units = _joints_in(cat, joints, scales)
             for share in cell_shares:

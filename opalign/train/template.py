@@ -67,6 +67,12 @@ UNITS = ("metres", "scan")
 MIN_HINGE_SHARE, MIN_HINGE_SEPARATION = 0.1, 0.05
 
 
+def metres_per_unit(units: str, scan_scale: float) -> float:
+    """Metres per unit of a template in ``units`` (:data:`UNITS`) on a scan whose normalisation
+    scale is ``scan_scale``."""
+    return float(scan_scale) if units == "scan" else 1.0
+
+
 def part_grid(points: np.ndarray, extent: float) -> NearestGrid:
     """The search's :class:`NearestGrid` of one part's points (M, 3), for a template whose
     largest extent is ``extent`` (metres): cells of CELL_FRACTION of it, reaching 2 tau past the
@@ -124,7 +130,7 @@ class PartTemplate:
 
     def unit(self, scan_scale: float) -> float:
         """Metres per template unit on a scan whose normalisation scale is ``scan_scale``."""
-        return float(scan_scale) if self.units == "scan" else 1.0
+        return metres_per_unit(self.units, scan_scale)
 
     def search_setup(self, category: Category) -> tuple[list[NearestGrid], float, list]:
         """(one :class:`NearestGrid` per part, tau, per joint and hinge the child -> parent
@@ -191,11 +197,11 @@ def _thin(chunks: list, cell: float, n: int, rng: np.random.Generator, share: fl
     low, span = cells.min(axis=0), np.ptp(cells, axis=0) + 1
     keys = (cells[:, 0] - low[0]) * (span[1] * span[2]) + (cells[:, 1] - low[1]) * span[2] + cells[:, 2] - low[2]
     bounds = np.cumsum([0] + [len(c) for c in chunks])
-    seen, scans = np.unique(np.concatenate([np.unique(keys[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]),
-                            return_counts=True)
+    # Both in the order of the sorted cell keys: each cell's first point, and how many chunks hit it.
     _, first = np.unique(keys, return_index=True)
-    first = np.sort(first)
-    kept = points[first[np.isin(keys[first], seen[scans >= min(share * len(chunks), scans.max())])]]
+    scans = np.unique(np.concatenate([np.unique(keys[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]),
+                      return_counts=True)[1]
+    kept = points[np.sort(first[scans >= min(share * len(chunks), scans.max())])]
     if len(kept) > n:
         kept = kept[np.sort(rng.choice(len(kept), n, replace=False))]
     return kept.astype(np.float32)
@@ -471,4 +477,4 @@ def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndar
 
 
 __all__ = ["CELL_SHARES", "UNITS", "Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid",
-           "part_labels", "posed_sqdist"]
+           "metres_per_unit", "part_labels", "posed_sqdist"]
