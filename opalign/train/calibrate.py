@@ -14,7 +14,9 @@ from training scans with GT, what the paper's evaluation fixes:
 - where the network's frame is consistent only up to a discrete turn, or a part comes in two
   variants (a door hinged on the left or on the right), so that a part of some scans is more
   than 90 degrees off (:mod:`opalign.train.modes`), the second mode: those scans' own labels,
-  part offsets and joint axes, and a classifier that tells a scan's mode from its parts' geometry.
+  part offsets and joint axes, and a classifier that tells a scan's mode from its parts' geometry
+  and from how near each mode's object frame lies to the training views (a laptop's slabs look
+  alike, but one of its two frames shows it upside down).
   It is kept only where five-fold cross-validation on the training scans says that it lowers
   their mean part rotation error (by :data:`MIN_SECOND_MODE_GAIN_DEG`).
 - the object frame's corrections: the box frame (:mod:`opalign.train.boxframe`), which snaps
@@ -71,7 +73,7 @@ from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_art
                        posed_sqdist)
 from .boxframe import align_to_faces, surface_normals
 from .turns import turn_features
-from .views import TEMPLATE_WEIGHTS, ViewPrior
+from .views import TEMPLATE_WEIGHTS, ViewPrior, nearest_view_deg, views_from_list
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
 FROM_PARTS = -1
@@ -162,7 +164,9 @@ class SecondMode:
     side has its own); classifier: P(second mode) from the features of
     :func:`_mode_features`; share: the training scans in the second mode;
     error_first_deg, error_chosen_deg: their mean part rotation error under the first mode
-    alone and under the mode the classifier chooses (cross-validated).
+    alone and under the mode the classifier chooses (cross-validated); views (K, 3, 3)
+    float64: the training scans' GT root rotations, which the classifier measures each mode's
+    object frame against, or None (a model calibrated before them: the geometry alone).
     """
 
     parts: Calibration
@@ -173,13 +177,20 @@ class SecondMode:
     share: float
     error_first_deg: float
     error_chosen_deg: float
+    views: np.ndarray | None = None
+
+    def probability(self, first: "NetCalibration", obs: Observation) -> float:
+        """P(the observation is in this mode rather than ``first``'s)."""
+        return float(self.classifier.probability(
+            _mode_features(first.parts, first.net_labels, self.parts, self.net_labels, obs, self.views)))
 
     def to_dict(self) -> dict:
         return {"parts": self.parts.to_dict(), "net_labels": [int(v) for v in self.net_labels],
                 "axes_canon": np.asarray(self.axes_canon, dtype=np.float64).tolist(),
                 "pivots_canon": np.asarray(self.pivots_canon, dtype=np.float64).tolist(),
                 "classifier": self.classifier.to_dict(), "share": float(self.share),
-                "error_first_deg": float(self.error_first_deg), "error_chosen_deg": float(self.error_chosen_deg)}
+                "error_first_deg": float(self.error_first_deg), "error_chosen_deg": float(self.error_chosen_deg),
+                "views": None if self.views is None else np.asarray(self.views, dtype=np.float64).round(6).tolist()}
 
     @classmethod
     def from_dict(cls, obj: dict, num_parts: int, num_joints: int) -> "SecondMode":
@@ -188,13 +199,14 @@ class SecondMode:
             labels = np.asarray(obj["net_labels"], dtype=np.int64)
             axes = np.asarray(obj["axes_canon"], dtype=np.float64)
             pivots = np.asarray(obj["pivots_canon"], dtype=np.float64)
-            classifier = ModeClassifier.from_dict(obj["classifier"], 2 * num_parts * FEATURES_PER_PART)
+            views = None if obj.get("views") is None else views_from_list(obj["views"])
+            classifier = ModeClassifier.from_dict(obj["classifier"], _num_mode_features(num_parts, views))
             figures = [float(obj[k]) for k in ("share", "error_first_deg", "error_chosen_deg")]
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a second frame mode ({err})") from None
         if not _mode_fits(parts, labels, axes, pivots, num_parts, num_joints):
             raise BadInputError(f"the second frame mode does not have {num_parts} parts and {num_joints} joints")
-        return cls(parts, labels, axes, pivots, classifier, *figures)
+        return cls(parts, labels, axes, pivots, classifier, *figures, views)
 
 
 @dataclass
@@ -250,8 +262,7 @@ class NetCalibration:
         """The one-mode calibration this observation is in: itself, or its second mode's labels
         and offsets when the classifier says so."""
         second = self.second
-        if second is None or second.classifier.probability(
-                _mode_features(self.parts, self.net_labels, second.parts, second.net_labels, obs)) <= 0.5:
+        if second is None or second.probability(self, obs) <= 0.5:
             return self
         return dataclasses.replace(self, parts=second.parts, net_labels=second.net_labels,
                                    axes_canon=second.axes_canon, pivots_canon=second.pivots_canon, second=None)
@@ -383,15 +394,29 @@ def posed_parts(cal: NetCalibration, category: Category, obs: Observation
     return mode, R @ turn, t, fits.get(turn.tobytes()) if plain else None
 
 
+def _num_mode_features(num_parts: int, views) -> int:
+    """The length of :func:`_mode_features` for P parts, with ``views`` or without (None)."""
+    return 2 * num_parts * FEATURES_PER_PART + (0 if views is None else 2)
+
+
 def _mode_features(first_parts: Calibration, first_labels: np.ndarray, second_parts: Calibration,
-                   second_labels: np.ndarray, obs: Observation) -> np.ndarray:
-    """(2 P FEATURES_PER_PART,) float64: :func:`part_geometry` of the observation's sample
-    (network frame) under the first mode's labels and offsets, then under the second's."""
+                   second_labels: np.ndarray, obs: Observation, views: np.ndarray | None) -> np.ndarray:
+    """(:func:`_num_mode_features`,) float64: :func:`part_geometry` of the observation's sample
+    (network frame) under the first mode's labels and offsets, then under the second's; then,
+    where ``views`` (K, 3, 3) are given, the angle (degrees) from each mode's root rotation to
+    the nearest of them (:func:`opalign.train.views.nearest_view_deg`).
+
+    A near-symmetry that swaps the parts (a laptop's two slabs) leaves the geometry under both
+    modes alike, but only one of them stands the object the way a camera sees it: the other
+    shows it upside down or from behind, far from every training view."""
     points = obs.norm.to_norm(obs.sample)
-    features = []
+    features, roots = [], []
     for cal_parts, net_labels in ((first_parts, first_labels), (second_parts, second_labels)):
         R, t = _network_frame_parts(cal_parts, net_labels, obs)
         features.append(part_geometry(points, np.argsort(net_labels)[obs.estimate.labels], R, t))
+        roots.append(R[0])
+    if views is not None:
+        features.append(nearest_view_deg(np.stack(roots), views))
     return np.concatenate(features)
 
 
@@ -515,11 +540,13 @@ def _fit_mode(observations, labels_gt, R_gt: np.ndarray, t_gt: np.ndarray, rows:
 
 
 def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, axes, pivots, groups,
-                     seed: int) -> tuple[SecondMode, np.ndarray] | None:
+                     seed: int, with_views: bool = False) -> tuple[SecondMode, np.ndarray] | None:
     """(the second frame mode, in_second (S,) bool: the training scans in it), or None where
     there is none worth keeping (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
     units: the scans' GT poses; axes, pivots (S, J, 3): their canonical joints, network units;
-    groups (S,) int or None: each scan's object instance, for the cross-validation's folds."""
+    groups (S,) int or None: each scan's object instance, for the cross-validation's folds;
+    with_views: whether the classifier reads each mode's distance to the training views too
+    (:func:`_mode_features`; not where the scans show one instance)."""
     S = R_gt.shape[0]
     part_errors = _part_errors(first.parts, first.net_labels, observations, R_gt)
     error_first = part_errors.mean(axis=1)
@@ -528,15 +555,22 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
         return None
     labels, parts = _fit_mode(observations, labels_gt, R_gt, t_gt, other, seed)
     errors = np.stack([error_first, _part_errors(parts, labels, observations, R_gt).mean(axis=1)], axis=1)
-    features = np.stack([_mode_features(first.parts, first.net_labels, parts, labels, o) for o in observations])
+    # Each scan's views are the other instances' (the other scans', without instances), as a new
+    # instance's are all the training scans'.
+    group = np.arange(S) if groups is None else np.asarray(groups)
+    views = R_gt[:, 0] if with_views and len(np.unique(group)) > 1 else None
+    features = np.stack([_mode_features(first.parts, first.net_labels, parts, labels, o,
+                                        None if views is None else views[group != group[i]])
+                         for i, o in enumerate(observations)])
     in_second = errors[:, 1] < errors[:, 0]
     if in_second.all() or not in_second.any():
         return None
     chosen = cross_validated_errors(features, errors, groups, seed=seed)
     if chosen.mean() > error_first.mean() - MIN_SECOND_MODE_GAIN_DEG:
         return None
-    second = SecondMode(parts, labels, *_mean_joints(axes, pivots, np.flatnonzero(in_second)), fit_classifier(features, in_second), float(in_second.mean()),
-                        float(error_first.mean()), float(chosen.mean()))
+    second = SecondMode(parts, labels, *_mean_joints(axes, pivots, np.flatnonzero(in_second)),
+                        fit_classifier(features, in_second), float(in_second.mean()), float(error_first.mean()),
+                        float(chosen.mean()), None if views is None else views.copy())
     return second, in_second
 
 
@@ -751,14 +785,31 @@ def _best_template(trials: list) -> NetCalibration:
     first, or a later one whose cross-validated outputs' mean part IoU (percentage points) less
     their mean part rotation error (degrees) beats the best before it by
     :data:`MIN_TEMPLATE_GAIN`; its template records every trial's score."""
-    scores = [100.0 * trial.template.cross_validated["chosen"][0] - trial.template.cross_validated["chosen"][1]
-              for trial in trials]
+    scores = [_template_score(trial) for trial in trials]
     best = 0
     for u in range(1, len(trials)):
         if scores[u] >= scores[best] + MIN_TEMPLATE_GAIN:
             best = u
     chosen = trials[best]
     chosen.template.cross_validated["trials"] = scores
+    return chosen
+
+
+def _template_score(cal: NetCalibration) -> float:
+    """The cross-validated mean part IoU (percentage points) less the mean part rotation error
+    (degrees) of a calibration's chosen outputs, by which :func:`_best_template` ranks them."""
+    iou, rotation = cal.template.cross_validated["chosen"]
+    return 100.0 * iou - rotation
+
+
+def _better_second_mode(incumbent: NetCalibration, with_views: NetCalibration) -> NetCalibration:
+    """Of two calibrations alike but for their second mode, told by the geometry alone
+    (``incumbent``) or by the views too, the second where its :func:`_template_score` beats the
+    first's by :data:`MIN_TEMPLATE_GAIN`; the one kept records both scores."""
+    scores = [_template_score(incumbent), _template_score(with_views)]
+    chosen = with_views if scores[1] >= scores[0] + MIN_TEMPLATE_GAIN else incumbent
+    chosen.template.cross_validated["trials"] = incumbent.template.cross_validated["trials"]
+    chosen.template.cross_validated["second_mode_trials"] = scores
     return chosen
 
 
@@ -837,31 +888,41 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     groups = None if None in instances else np.array(instances)
     fold = grouped_folds(S, groups, seed=seed)
     cross_validated = len(np.unique(fold)) > 1
-    if second_mode:
+    # The second mode told by the geometry alone, and by the views too: each with its own joints,
+    # since each mode keeps the joint axes and pivots of its own scans (a door hinged on the other
+    # side). The first is the incumbent.
+    seconds = []
+    for with_views in (False, True) if second_mode else ():
         found = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, scan_axes, scan_pivots,
-                                 groups, seed)
-        if found is not None:
-            # Each mode keeps the joint axes and pivots of its own scans (a door hinged on the other side).
-            calibration.second, in_second = found
-            calibration.axes_canon, calibration.pivots_canon = _mean_joints(
-                scan_axes, scan_pivots, np.flatnonzero(~in_second))
+                                 groups, seed, with_views)
+        if found is not None and (found[0].views is not None) == with_views:
+            second, in_second = found
+            seconds.append(dataclasses.replace(
+                calibration, second=second, joint_source=calibration.joint_source.copy(),
+                direction_error_deg=calibration.direction_error_deg.copy(),
+                **dict(zip(("axes_canon", "pivots_canon"),
+                           _mean_joints(scan_axes, scan_pivots, np.flatnonzero(~in_second))))))
+    calibration = seconds[0] if seconds else calibration
     if template and cross_validated:
-        # Each unit's template is built, its uses all off until its cross-validation (the view
-        # prior may choose its turns by its fit), and fitted with the frames; the units whose
-        # cross-validated outputs score best are kept.
-        trials = []
-        for units in units_tried:
+        def fitted(base: NetCalibration, units: str, share: float) -> NetCalibration:
+            # The template built, its uses all off until its cross-validation (the view prior may
+            # choose its turns by its fit), and fitted with the frames.
             scales = np.array([metres_per_unit(units, o.norm.scale) for o in observations])
             points = _template_points(cat, scans, R_gt, scales)
             in_units = _joints_in(cat, joints, scales)
-            for share in cell_shares:
-                templates = {k: _template_of(cat, points, in_units, np.flatnonzero(fold != k), seed, units, share)
-                             for k in np.unique(fold)}
-                trial = dataclasses.replace(calibration, template=_template_of(cat, points, in_units, np.arange(S),
-                                                                               seed, units, share))
-                _fit_frames(trial, cat, observations, labels_gt, R_gt, fold, templates, frames)
-                trials.append(trial)
-        calibration = _best_template(trials)
+            templates = {k: _template_of(cat, points, in_units, np.flatnonzero(fold != k), seed, units, share)
+                         for k in np.unique(fold)}
+            trial = dataclasses.replace(base, template=_template_of(cat, points, in_units, np.arange(S), seed,
+                                                                    units, share))
+            _fit_frames(trial, cat, observations, labels_gt, R_gt, fold, templates, frames)
+            return trial
+
+        calibration = _best_template([fitted(calibration, units, share) for units in units_tried
+                                      for share in cell_shares])
+        if len(seconds) > 1:
+            # The views' second mode, with the template built the chosen way.
+            calibration = _better_second_mode(calibration, fitted(seconds[1], calibration.template.units,
+                                                                  calibration.template.cell_share))
     elif cross_validated:
         _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames)
 

@@ -378,12 +378,12 @@ def calibration_records(calibration) -> dict:
 def second_mode_record(calibration) -> dict | None:
     """The calibration's second frame mode for a model's record: the share of training scans in
     it and their mean part rotation error (degrees) under the first mode alone and with the
-    classifier's choice; None without one."""
+    classifier's choice, and whether the classifier reads the views; None without one."""
     second = None if calibration is None else calibration.second
     if second is None:
         return None
     return {"share": round(second.share, 3), "error_first_deg": round(second.error_first_deg, 2),
-            "error_chosen_deg": round(second.error_chosen_deg, 2)}
+            "error_chosen_deg": round(second.error_chosen_deg, 2), "views": second.views is not None}
 
 
 def frames_record(calibration) -> dict | None:

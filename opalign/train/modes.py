@@ -13,6 +13,9 @@ door lies on the wrong side of the body.
 :func:`part_geometry` summarises where each part's points fall in its canonical frame, and a
 logistic regression (:class:`ModeClassifier`), fitted on the calibration scans (training GT, as
 the rest of the calibration), reads from the geometry under both modes which one a scan is in.
+Where the near-symmetry is close enough that the geometry cannot tell (a laptop's slabs of
+equal size), the camera can: the calibration adds each mode's distance to the training views
+(:mod:`opalign.train.views`) to the features, and the wrong mode stands the object upside down.
 :mod:`opalign.train.calibrate` fits the second mode and keeps it only where cross-validation on
 the calibration scans says that it lowers their rotation error.
 """

@@ -57,7 +57,7 @@ SEARCH_POINTS = 512
 #: the cross-validated rotation errors of the shipped models by 0.5 degrees at most.
 ROOT_ROUNDS, ROOT_STEPS, ROOT_WIDTH = 1, 5, 1.5
 #: The calibration's figures a template keeps (:class:`PartTemplate`'s cross_validated).
-CROSS_VALIDATED = ("iou", "rotation_deg", "labels_rotation_deg", "chosen", "trials")
+CROSS_VALIDATED = ("iou", "rotation_deg", "labels_rotation_deg", "chosen", "trials", "second_mode_trials")
 #: Share of the states' range added on each side of the training scans' range.
 STATE_PAD = 0.1
 #: A template's units (:class:`PartTemplate`).
@@ -97,7 +97,9 @@ class PartTemplate:
     with the root refined, each with the labels it would take], "labels_rotation_deg": [the
     parts output under the network's labels, under the template's], "chosen": [IoU, rotation of
     what predict outputs], "trials": [each template build's IoU points less rotation degrees,
-    the calibration's ways of building it in order]} (mean part IoU and rotation error, the
+    the calibration's ways of building it in order], "second_mode_trials": [the same score with
+    the second frame mode told by the geometry alone, and by the views too], where both were
+    tried} (mean part IoU and rotation error, the
     latter under the part correspondence the labels give), or None. label_bias: the
     margin of :func:`part_labels` (in tau^2 of squared distance; positive favours the root
     part). search_bias (>= 0, tau^2): in the search's cost, a moving part explains a point only

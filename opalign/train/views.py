@@ -40,7 +40,8 @@ from ..errors import BadInputError, ShapeError
 from .modes import ModeClassifier
 from .turns import TURN_FEATURES
 
-__all__ = ["TEMPLATE_WEIGHTS", "TURNS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "nearest_view_deg"]
+__all__ = ["TEMPLATE_WEIGHTS", "TURNS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "nearest_view_deg",
+           "views_from_list"]
 
 #: (24, 3, 3) float64: the rotations of the cube onto itself, the identity first.
 TURNS = Rotation.create_group("O").as_matrix()
@@ -68,6 +69,17 @@ def nearest_view_deg(R: np.ndarray, views: np.ndarray) -> np.ndarray:
     # tr(R^T V) over every pair; the nearest view has the largest trace.
     traces = np.einsum("...ij,kij->...k", R, views).max(axis=-1)
     return np.degrees(np.arccos(np.clip((traces - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def views_from_list(values) -> np.ndarray:
+    """(K, 3, 3) float64: the rotations of a record's nested list (K >= 1); BadInputError
+    unless they are rotations."""
+    views = np.asarray(values, dtype=np.float64)
+    if (views.ndim != 3 or views.shape[1:] != (3, 3) or len(views) == 0 or not np.isfinite(views).all()
+            or not np.allclose(np.einsum("kji,kjl->kil", views, views), np.eye(3), atol=1e-4)
+            or not np.allclose(np.linalg.det(views), 1.0, atol=1e-4)):
+        raise BadInputError("the views are not rotations (K, 3, 3)")
+    return views
 
 
 @dataclass
@@ -127,16 +139,12 @@ class ViewPrior:
     def from_dict(cls, obj: dict) -> "ViewPrior":
         """Inverse of :meth:`to_dict`; BadInputError if malformed."""
         try:
-            views = np.asarray(obj["views"], dtype=np.float64)
+            views = views_from_list(obj["views"])
             weight = float(obj.get("template_weight", 0.0))
             classifier = obj.get("classifier")
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise BadInputError(f"not a view prior ({err})") from None
         classifier = None if classifier is None else ModeClassifier.from_dict(classifier, TURN_FEATURES)
-        if (views.ndim != 3 or views.shape[1:] != (3, 3) or len(views) == 0 or not np.isfinite(views).all()
-                or not np.allclose(np.einsum("kji,kjl->kil", views, views), np.eye(3), atol=1e-4)
-                or not np.allclose(np.linalg.det(views), 1.0, atol=1e-4)):
-            raise BadInputError("the view prior's views are not rotations (K, 3, 3)")
         if not np.isfinite(weight) or weight < 0:
             raise BadInputError(f"the view prior's template weight must be >= 0, got {weight}")
         return cls(views, weight, classifier)

@@ -6,6 +6,7 @@ calibration must find both, and ``assemble`` must then give back GT poses, joint
 the scan frame on scans it has not seen.
 """
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -15,8 +16,12 @@ from scipy.spatial.transform import Rotation
 from opalign.categories import get_category
 from opalign.data.normalise import Normalisation, sample_indices
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
-from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, NetCalibration, _fit_label_bias, _turn_classifier,
-                                     assemble, calibrate_net, observe)
+from opalign.errors import BadInputError
+from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, NetCalibration, _fit_label_bias,
+                                     _mode_features, _num_mode_features, _turn_classifier, assemble, calibrate_net,
+                                     observe)
+from opalign.train.modes import fit_classifier
+from opalign.train.views import nearest_view_deg
 from opalign.train.turns import TURN_FEATURES
 from opalign.train.config import TrainConfig
 from opalign.train.data import reduce_scan
@@ -169,6 +174,9 @@ def test_calibration_learns_a_second_frame_mode_and_assemble_picks_it(laptop_tra
                                0.0, atol=1e-5)
     assert cal.second.share == pytest.approx(0.4)
     assert cal.second.error_first_deg > 60 and cal.second.error_chosen_deg < 1e-3
+    # The geometry tells the modes exactly: the views' second mode, tried too, cannot beat it.
+    geometry, views = cal.template.cross_validated["second_mode_trials"]
+    assert cal.second.views is None and views < geometry + 1.0
     # Without it, the paper's one-mode calibration.
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False).second is None
 
@@ -359,3 +367,54 @@ def test_the_label_margin_is_the_one_the_scans_were_labelled_by():
     labels_gt[0] = np.argmin(sqdists[0] / taus[0] ** 2, axis=0)  # margin 0 on one scan
     bias, held_out = _fit_label_bias(sqdists, taus, labels_gt, fold, 3)
     assert bias == 0.05 and 0.95 < held_out < 1.0
+
+
+def test_mode_features_end_with_each_modes_distance_to_the_nearest_view(laptop_train, laptop_test):
+    net, train, R_rc, t_rc = taught_stand_in(laptop_train)
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, frames=False, template=False)
+    scan = calibration_scans(laptop_test)[0]
+    net.learn(scan.points, scan.rows, scan.gt)
+    obs = observe(net, scan.points, NUM_POINTS, SEED)
+    half = Rotation.from_rotvec([0.0, 0.0, np.pi]).as_matrix()
+    other = dataclasses.replace(cal.parts, R_rec_canon=cal.parts.R_rec_canon @ half)
+    views = np.stack([s.gt.part_rotations[0] for s in train])
+    plain = _mode_features(cal.parts, cal.net_labels, other, cal.net_labels, obs, None)
+    got = _mode_features(cal.parts, cal.net_labels, other, cal.net_labels, obs, views)
+    assert plain.shape == (_num_mode_features(2, None),) and got.shape == (_num_mode_features(2, views),)
+    np.testing.assert_array_equal(got[:-2], plain)
+    # The first mode is the scan's GT frame: its distance is to the nearest training view;
+    # the second mode's frame is turned by a half turn about the root's z axis.
+    R_gt = scan.gt.part_rotations[0]
+    np.testing.assert_allclose(got[-2:], nearest_view_deg(np.stack([R_gt, R_gt @ half]), views), atol=1e-4)
+
+
+def test_a_second_mode_told_by_the_views_round_trips_and_picks_each_scans_mode(laptop_train_30, laptop_test):
+    R_rc, t_rc = hidden_offsets(7)
+    net = StandIn(R_rc, t_rc, perm=[0, 1])
+    turned = _turned_mode(R_rc, t_rc)
+    train = calibration_scans(laptop_train_30)
+    in_second = np.arange(len(train)) % 5 < 2
+    for scan, second in zip(train, in_second):
+        net.learn(scan.points, scan.rows, scan.gt, turned if second else None)
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, frames=False, template=False)
+    first, second, older = cal, cal.second, cal.to_dict()
+    # The same mode, its classifier reading the views too.
+    views = np.stack([scan.gt.part_rotations[0] for scan in train])
+    features = np.stack([_mode_features(first.parts, first.net_labels, second.parts, second.net_labels,
+                                        observe(net, scan.points, NUM_POINTS, SEED), views) for scan in train])
+    cal.second = dataclasses.replace(second, classifier=fit_classifier(features, in_second), views=views)
+    record = cal.to_dict()
+    back = NetCalibration.from_dict(record, get_category("laptop"))
+    np.testing.assert_allclose(back.second.views, views, atol=1e-6)
+    for mode in (None, turned):
+        for scan in calibration_scans(laptop_test):
+            net.learn(scan.points, scan.rows, scan.gt, mode)
+            parts, _, _ = assemble(back, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
+            assert np.all(rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations) < 1e-5)
+    # A classifier of view features without the views is refused; one calibrated before views
+    # (geometry alone, no "views" key) loads.
+    record["second_mode"]["views"] = None
+    with pytest.raises(BadInputError, match="mode classifier"):
+        NetCalibration.from_dict(record, get_category("laptop"))
+    del older["second_mode"]["views"]
+    assert NetCalibration.from_dict(older, get_category("laptop")).second.views is None
