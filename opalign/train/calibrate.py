@@ -68,7 +68,7 @@ from ..errors import BadInputError
 from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
 from ..eval.metrics import best_permutation, direction_error_deg, matched_part_ious, rotation_error_deg
 from ..methods.base import JointEstimate, PartPose
-from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier, grouped_folds, part_geometry
+from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier, grouped_folds, part_geometry
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
                        posed_sqdist)
 from .boxframe import align_to_faces, surface_normals
@@ -259,13 +259,18 @@ class NetCalibration:
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
-        """The one-mode calibration this observation is in: itself, or its second mode's labels
-        and offsets when the classifier says so."""
-        second = self.second
-        if second is None or second.probability(self, obs) <= 0.5:
+        """The one-mode calibration this observation is in (:meth:`in_mode`), as the second
+        mode's classifier says."""
+        return self.in_mode(self.second is not None and self.second.probability(self, obs) > 0.5)
+
+    def in_mode(self, second: bool) -> "NetCalibration":
+        """The one-mode calibration of the first mode (itself) or, where ``second`` (and there is
+        one), of the second: its labels, offsets and joints."""
+        mode = self.second
+        if mode is None or not second:
             return self
-        return dataclasses.replace(self, parts=second.parts, net_labels=second.net_labels,
-                                   axes_canon=second.axes_canon, pivots_canon=second.pivots_canon, second=None)
+        return dataclasses.replace(self, parts=mode.parts, net_labels=mode.net_labels,
+                                   axes_canon=mode.axes_canon, pivots_canon=mode.pivots_canon, second=None)
 
     @classmethod
     def from_dict(cls, obj: dict, category: Category) -> "NetCalibration":
@@ -540,9 +545,10 @@ def _fit_mode(observations, labels_gt, R_gt: np.ndarray, t_gt: np.ndarray, rows:
 
 
 def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, axes, pivots, groups,
-                     seed: int, with_views: bool = False) -> tuple[SecondMode, np.ndarray] | None:
-    """(the second frame mode, in_second (S,) bool: the training scans in it), or None where
-    there is none worth keeping (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
+                     seed: int, with_views: bool = False) -> tuple[SecondMode, np.ndarray, np.ndarray] | None:
+    """(the second frame mode, in_second (S,) bool: the training scans in it, chosen (S,) bool:
+    the scans its classifier puts in it when fitted without their fold), or None where there is
+    none worth keeping (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
     units: the scans' GT poses; axes, pivots (S, J, 3): their canonical joints, network units;
     groups (S,) int or None: each scan's object instance, for the cross-validation's folds;
     with_views: whether the classifier reads each mode's distance to the training views too
@@ -565,13 +571,14 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
     in_second = errors[:, 1] < errors[:, 0]
     if in_second.all() or not in_second.any():
         return None
-    chosen = cross_validated_errors(features, errors, groups, seed=seed)
-    if chosen.mean() > error_first.mean() - MIN_SECOND_MODE_GAIN_DEG:
+    chosen = cross_validated_modes(features, in_second, groups, seed=seed)
+    error_chosen = np.where(chosen, errors[:, 1], errors[:, 0]).mean()
+    if error_chosen > error_first.mean() - MIN_SECOND_MODE_GAIN_DEG:
         return None
     second = SecondMode(parts, labels, *_mean_joints(axes, pivots, np.flatnonzero(in_second)),
                         fit_classifier(features, in_second), float(in_second.mean()), float(error_first.mean()),
-                        float(chosen.mean()), None if views is None else views.copy())
-    return second, in_second
+                        float(error_chosen), None if views is None else views.copy())
+    return second, in_second, chosen
 
 
 def _scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.ndarray, P: int
@@ -655,12 +662,14 @@ def _fit_search_bias(cat: Category, observations, R_gt: np.ndarray, labels_gt, f
 
 
 def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt: np.ndarray, fold: np.ndarray,
-                templates: dict | None, frames: bool) -> None:
+                templates: dict | None, frames: bool, modes: np.ndarray | None = None) -> None:
     """Fit ``cal``'s object frame corrections (the box frame, the view prior) and its template's
     uses (module docstring) by instance-grouped cross-validation, each fold turned by the other
     folds' views and searched with their template. R_gt (S, P, 3, 3): the scans' GT part
     rotations; fold (S,): each scan's fold; templates: each fold's template, built without it, or
-    None (no template: the frame corrections alone); frames: whether to try the corrections.
+    None (no template: the frame corrections alone); frames: whether to try the corrections;
+    modes (S,) bool: each scan's frame mode as the second mode's classifier fitted without its
+    fold chooses it (:func:`_fit_second_mode`), or None (no second mode).
 
     The choices are made together, since the search moves the parts that a frame correction
     leaves wrong: each way of correcting the frame (none; the box frame or not, times no view
@@ -691,7 +700,7 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     candidates = {box: [None] * S for box in boxes}
     for i, obs in enumerate(observations):
         template = None if templates is None else templates[fold[i]]
-        mode = cal.for_observation(obs)
+        mode = cal if modes is None else cal.in_mode(bool(modes[i]))
         net_labels.append(np.argsort(mode.net_labels)[obs.estimate.labels])
         for box in boxes:
             R, t = _snapped_parts(mode, obs, box)
@@ -890,21 +899,23 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     cross_validated = len(np.unique(fold)) > 1
     # The second mode told by the geometry alone, and by the views too: each with its own joints,
     # since each mode keeps the joint axes and pivots of its own scans (a door hinged on the other
-    # side). The first is the incumbent.
-    seconds = []
+    # side). The first is the incumbent. Each comes with the training scans' modes as its
+    # classifier chooses them without their fold, under which the frames are cross-validated.
+    seconds, modes = [], None
     for with_views in (False, True) if second_mode else ():
         found = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, scan_axes, scan_pivots,
                                  groups, seed, with_views)
         if found is not None and (found[0].views is not None) == with_views:
-            second, in_second = found
-            seconds.append(dataclasses.replace(
+            second, in_second, chosen = found
+            seconds.append((dataclasses.replace(
                 calibration, second=second, joint_source=calibration.joint_source.copy(),
                 direction_error_deg=calibration.direction_error_deg.copy(),
                 **dict(zip(("axes_canon", "pivots_canon"),
-                           _mean_joints(scan_axes, scan_pivots, np.flatnonzero(~in_second))))))
-    calibration = seconds[0] if seconds else calibration
+                           _mean_joints(scan_axes, scan_pivots, np.flatnonzero(~in_second))))), chosen))
+    if seconds:
+        calibration, modes = seconds[0]
     if template and cross_validated:
-        def fitted(base: NetCalibration, units: str, share: float) -> NetCalibration:
+        def fitted(base: NetCalibration, modes: np.ndarray | None, units: str, share: float) -> NetCalibration:
             # The template built, its uses all off until its cross-validation (the view prior may
             # choose its turns by its fit), and fitted with the frames.
             scales = np.array([metres_per_unit(units, o.norm.scale) for o in observations])
@@ -914,17 +925,17 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
                          for k in np.unique(fold)}
             trial = dataclasses.replace(base, template=_template_of(cat, points, in_units, np.arange(S), seed,
                                                                     units, share))
-            _fit_frames(trial, cat, observations, labels_gt, R_gt, fold, templates, frames)
+            _fit_frames(trial, cat, observations, labels_gt, R_gt, fold, templates, frames, modes)
             return trial
 
-        calibration = _best_template([fitted(calibration, units, share) for units in units_tried
+        calibration = _best_template([fitted(calibration, modes, units, share) for units in units_tried
                                       for share in cell_shares])
         if len(seconds) > 1:
             # The views' second mode, with the template built the chosen way.
-            calibration = _better_second_mode(calibration, fitted(seconds[1], calibration.template.units,
+            calibration = _better_second_mode(calibration, fitted(*seconds[1], calibration.template.units,
                                                                   calibration.template.cell_share))
     elif cross_validated:
-        _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames)
+        _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames, modes)
 
     # Score both axis sources on the training scans with the frames just fitted.
     for k in range(J):

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import BadInputError, ShapeError
 
-__all__ = ["FEATURES_PER_PART", "ModeClassifier", "cross_validated_errors", "fit_classifier", "grouped_folds",
+__all__ = ["FEATURES_PER_PART", "ModeClassifier", "cross_validated_modes", "fit_classifier", "grouped_folds",
            "part_geometry"]
 
 #: Per part: the 5 % and 95 % quantiles and the mean of each canonical coordinate, and its share of points.
@@ -137,29 +137,27 @@ def grouped_folds(num_scans: int, groups: np.ndarray | None = None, folds: int =
     return (np.random.default_rng(seed).permutation(count) % max(1, min(folds, count)))[group]
 
 
-def cross_validated_errors(features: np.ndarray, errors: np.ndarray, groups: np.ndarray | None = None,
-                           folds: int = 5, seed: int = 0, strength: float = 1.0) -> np.ndarray:
-    """(S,) float64: each scan's error under the mode a classifier fitted WITHOUT its fold chooses.
+def cross_validated_modes(features: np.ndarray, second: np.ndarray, groups: np.ndarray | None = None,
+                          folds: int = 5, seed: int = 0, strength: float = 1.0) -> np.ndarray:
+    """(S,) bool: each scan's mode (True: the second) as a classifier fitted WITHOUT its fold
+    chooses it.
 
-    features (S, F); errors (S, 2): each scan's error under the first and the second mode;
+    features (S, F); second (S,) bool: the mode each scan is in, which the classifier learns;
     groups (S,) int or None: scans of one group (one object instance) share a fold, so that the
-    figure is for instances the classifier has not seen. The classifier learns
-    ``errors[:, 1] < errors[:, 0]``; a training share with one mode only chooses that mode.
-    Folds are a seeded shuffle of the groups (of the scans without groups).
+    choice is that for an instance the classifier has not seen. A training share with one mode
+    only chooses that mode. Folds are :func:`grouped_folds`'.
     """
     X = np.asarray(features, dtype=np.float64)
-    E = np.asarray(errors, dtype=np.float64)
+    second = np.asarray(second, dtype=bool)
     S = X.shape[0]
-    if E.shape != (S, 2):
-        raise ShapeError("errors", f"({S}, 2)", E.shape)
+    if second.shape != (S,):
+        raise ShapeError("second", f"({S},)", second.shape)
     fold = grouped_folds(S, groups, folds, seed)
-    second = E[:, 1] < E[:, 0]
-    chosen = np.empty(S)
+    chosen = np.empty(S, dtype=bool)
     for k in np.unique(fold):
         held, train = fold == k, fold != k
         if not train.any() or second[train].all() or not second[train].any():
-            pick = np.full(held.sum(), bool(train.any() and second[train].all()))
+            chosen[held] = bool(train.any() and second[train].all())
         else:
-            pick = fit_classifier(X[train], second[train], strength).probability(X[held]) > 0.5
-        chosen[held] = np.where(pick, E[held, 1], E[held, 0])
+            chosen[held] = fit_classifier(X[train], second[train], strength).probability(X[held]) > 0.5
     return chosen

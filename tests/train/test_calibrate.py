@@ -223,7 +223,10 @@ def test_a_second_mode_of_one_part_alone_is_found_too(laptop_train_30, laptop_te
     train = calibration_scans(laptop_train_30)
     for i, scan in enumerate(train):
         net.learn(scan.points, scan.rows, scan.gt, other if i % 5 < 2 else None)
-    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
+    # Without the part template: the classifier fitted without their fold puts one of these scans
+    # in the wrong mode, which the search (tested on its own below) corrects in the
+    # cross-validation and so is kept, and its fit is not exact.
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False)
     assert cal.second is not None
     assert rotation_error_deg(cal.second.parts.R_rec_canon[1], other[0][1]) < 1e-5
     assert rotation_error_deg(cal.second.parts.R_rec_canon[0], R_rc[0]) < 1e-5

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
-from opalign.train.modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_errors, fit_classifier,
+from opalign.train.modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier,
                                  part_geometry)
 
 
@@ -87,23 +87,28 @@ def test_a_constant_feature_does_not_break_the_fit():
     assert (clf.probability(X) > 0.5).tolist() == (X[:, 0] > 0).tolist()
 
 
+def _errors_of(chosen: np.ndarray, errors: np.ndarray) -> np.ndarray:
+    return np.where(chosen, errors[:, 1], errors[:, 0])
+
+
 def test_cross_validation_chooses_the_better_mode_where_features_tell_it():
     rng = np.random.default_rng(4)
     second = rng.random(100) < 0.4
     X = np.column_stack([np.where(second, 1.0, -1.0) + rng.normal(scale=0.2, size=100), rng.normal(size=100)])
     errors = np.where(second[:, None], [[170.0, 5.0]], [[5.0, 170.0]]) + rng.random((100, 2))
-    chosen = cross_validated_errors(X, errors)
-    np.testing.assert_array_equal(chosen, errors.min(axis=1))
+    chosen = cross_validated_modes(X, second)
+    np.testing.assert_array_equal(chosen, second)
+    np.testing.assert_array_equal(_errors_of(chosen, errors), errors.min(axis=1))
     # Features that say nothing give no such gain.
     noise = rng.normal(size=(100, 2))
-    assert cross_validated_errors(noise, errors).mean() > errors.min(axis=1).mean() + 20
+    assert _errors_of(cross_validated_modes(noise, second), errors).mean() > errors.min(axis=1).mean() + 20
 
 
 def test_cross_validation_with_one_mode_in_training_keeps_that_mode():
-    errors = np.column_stack([np.full(10, 3.0), np.full(10, 50.0)])
-    np.testing.assert_array_equal(cross_validated_errors(np.zeros((10, 1)), errors), 3.0)
+    assert not cross_validated_modes(np.zeros((10, 1)), np.zeros(10, dtype=bool)).any()
+    assert cross_validated_modes(np.zeros((10, 1)), np.ones(10, dtype=bool)).all()
     with pytest.raises(ShapeError):
-        cross_validated_errors(np.zeros((10, 1)), errors[:, :1])
+        cross_validated_modes(np.zeros((10, 1)), np.zeros(9, dtype=bool))
 
 
 def test_cross_validation_keeps_an_instances_scans_in_one_fold():
@@ -116,9 +121,9 @@ def test_cross_validation_keeps_an_instances_scans_in_one_fold():
     second = second_instance[instance]
     X = np.eye(20)[instance] + rng.normal(scale=0.01, size=(100, 20))
     errors = np.where(second[:, None], [[170.0, 5.0]], [[5.0, 170.0]])
-    by_scan = cross_validated_errors(X, errors, strength=100.0)
-    by_instance = cross_validated_errors(X, errors, groups=instance, strength=100.0)
+    by_scan = _errors_of(cross_validated_modes(X, second, strength=100.0), errors)
+    by_instance = _errors_of(cross_validated_modes(X, second, groups=instance, strength=100.0), errors)
     assert by_scan.mean() < 10.0
     assert by_instance.mean() > 50.0
     with pytest.raises(ShapeError):
-        cross_validated_errors(X, errors, groups=instance[:50])
+        cross_validated_modes(X, second, groups=instance[:50])
