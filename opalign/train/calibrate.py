@@ -15,10 +15,12 @@ from training scans with GT, what the paper's evaluation fixes:
   variants (a door hinged on the left or on the right), so that a part of some scans is more
   than 90 degrees off (:mod:`opalign.train.modes`), the second mode: those scans' own labels,
   part offsets and joint axes, and a classifier that tells a scan's mode from its parts' geometry
-  and from how near each mode's object frame lies to the training views (a laptop's slabs look
-  alike, but one of its two frames shows it upside down).
-  It is kept only where five-fold cross-validation on the training scans says that it lowers
-  their mean part rotation error (by :data:`MIN_SECOND_MODE_GAIN_DEG`).
+  and, where that scores better in the end (:data:`MIN_TEMPLATE_GAIN`, after the template below),
+  from how near each mode's object frame lies to the training views too (a laptop's slabs look
+  alike, but one of its two frames shows it upside down). It is kept only where five-fold
+  cross-validation on the training scans says that it lowers their mean part rotation error (by
+  :data:`MIN_SECOND_MODE_GAIN_DEG`), and what follows is cross-validated with each training
+  scan in the mode that the classifier fitted without its fold chooses;
 - the object frame's corrections: the box frame (:mod:`opalign.train.boxframe`), which snaps
   the frame onto the visible faces of a box-shaped object, and the view prior
   (:mod:`opalign.train.views`), the training scans' object rotations, which pick among the 24
