@@ -17,10 +17,10 @@ from opalign.categories import get_category
 from opalign.data.normalise import Normalisation, sample_indices
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
 from opalign.errors import BadInputError
-from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, NetCalibration, _fit_label_bias,
+from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, NetCalibration, _fit_frames, _fit_label_bias,
                                      _mode_features, _num_mode_features, _turn_classifier, assemble, calibrate_net,
                                      observe)
-from opalign.train.modes import fit_classifier
+from opalign.train.modes import fit_classifier, grouped_folds
 from opalign.train.views import nearest_view_deg
 from opalign.train.turns import TURN_FEATURES
 from opalign.train.config import TrainConfig
@@ -192,6 +192,33 @@ def test_calibration_learns_a_second_frame_mode_and_assemble_picks_it(laptop_tra
             assert np.all(errors < 1e-5)
             keep = scan.gt.labels[scan.rows][obs.rows] >= 0
             np.testing.assert_array_equal(labels[keep], scan.gt.labels[scan.rows][obs.rows][keep])
+
+
+def test_the_frames_are_cross_validated_under_the_modes_the_calibration_gives(laptop_train_30):
+    # The calibration scores its frame corrections and template on the training scans in the
+    # mode the classifier chooses without their fold: a scan put in the wrong mode counts
+    # against it, in the right one not.
+    R_rc, t_rc = hidden_offsets(7)
+    net = StandIn(R_rc, t_rc, perm=[0, 1])
+    turned = _turned_mode(R_rc, t_rc)
+    train = calibration_scans(laptop_train_30)
+    in_second = np.arange(len(train)) % 5 < 2
+    for scan, second in zip(train, in_second):
+        net.learn(scan.points, scan.rows, scan.gt, turned if second else None)
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False)
+    assert cal.second is not None
+    observations = [observe(net, scan.points, NUM_POINTS, SEED) for scan in train]
+    labels_gt = [np.asarray(scan.gt.labels)[scan.rows[o.rows]] for scan, o in zip(train, observations)]
+    R_gt = np.stack([scan.gt.part_rotations for scan in train])
+    fold = grouped_folds(len(train), np.array([scan.instance for scan in train]), seed=SEED)
+    figures = {}
+    for name, modes in (("right", in_second), ("all first", np.zeros(len(train), dtype=bool))):
+        trial = dataclasses.replace(cal)
+        _fit_frames(trial, get_category("laptop"), observations, labels_gt, R_gt, fold, None, False, modes)
+        figures[name] = trial.frames_cross_validated["network"]
+    assert figures["right"] < 1e-3
+    # The turned 40 % are more than 60 degrees off under the first mode.
+    assert figures["all first"] > 0.4 * 60
 
 
 def test_calibration_round_trips_and_refuses_another_category(laptop_train):
