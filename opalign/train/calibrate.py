@@ -554,7 +554,7 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
     units: the scans' GT poses; axes, pivots (S, J, 3): their canonical joints, network units;
     groups (S,) int or None: each scan's object instance, for the cross-validation's folds;
     with_views: whether the classifier reads each mode's distance to the training views too
-    (:func:`_mode_features`; not where the scans show one instance)."""
+    (:func:`_mode_features`; the scans must show more than one instance)."""
     S = R_gt.shape[0]
     part_errors = _part_errors(first.parts, first.net_labels, observations, R_gt)
     error_first = part_errors.mean(axis=1)
@@ -566,7 +566,7 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
     # Each scan's views are the other instances' (the other scans', without instances), as a new
     # instance's are all the training scans'.
     group = np.arange(S) if groups is None else np.asarray(groups)
-    views = R_gt[:, 0] if with_views and len(np.unique(group)) > 1 else None
+    views = R_gt[:, 0] if with_views else None
     features = np.stack([_mode_features(first.parts, first.net_labels, parts, labels, o,
                                         None if views is None else views[group != group[i]])
                          for i, o in enumerate(observations)])
@@ -904,10 +904,11 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     # side). The first is the incumbent. Each comes with the training scans' modes as its
     # classifier chooses them without their fold, under which the frames are cross-validated.
     seconds, modes = [], None
-    for with_views in (False, True) if second_mode else ():
+    # The views' second mode measures each scan against the other instances' views: it needs several.
+    for with_views in ((False, True) if cross_validated else (False,)) if second_mode else ():
         found = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, scan_axes, scan_pivots,
                                  groups, seed, with_views)
-        if found is not None and (found[0].views is not None) == with_views:
+        if found is not None:
             second, in_second, chosen = found
             seconds.append((dataclasses.replace(
                 calibration, second=second, joint_source=calibration.joint_source.copy(),
@@ -917,12 +918,16 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     if seconds:
         calibration, modes = seconds[0]
     if template and cross_validated:
+        @functools.cache
+        def pooled(units: str) -> tuple:
+            # The GT parts and joints in ``units``, whatever the build's cell share.
+            scales = np.array([metres_per_unit(units, o.norm.scale) for o in observations])
+            return _template_points(cat, scans, R_gt, scales), _joints_in(cat, joints, scales)
+
         def fitted(base: NetCalibration, modes: np.ndarray | None, units: str, share: float) -> NetCalibration:
             # The template built, its uses all off until its cross-validation (the view prior may
             # choose its turns by its fit), and fitted with the frames.
-            scales = np.array([metres_per_unit(units, o.norm.scale) for o in observations])
-            points = _template_points(cat, scans, R_gt, scales)
-            in_units = _joints_in(cat, joints, scales)
+            points, in_units = pooled(units)
             templates = {k: _template_of(cat, points, in_units, np.flatnonzero(fold != k), seed, units, share)
                          for k in np.unique(fold)}
             trial = dataclasses.replace(base, template=_template_of(cat, points, in_units, np.arange(S), seed,

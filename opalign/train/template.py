@@ -101,8 +101,9 @@ class PartTemplate:
     the second frame mode told by the geometry alone, and by the views too, where both were
     tried]} (mean part IoU and rotation error, the latter under the part correspondence the
     labels give), or None. label_bias: the margin of :func:`part_labels` (in tau^2 of squared
-    distance; positive favours the root part). search_bias (>= 0, tau^2): in the search's cost, a moving part explains a point only
-    where it lies nearer to it than the other parts by this margin. units: of the parts, pivots
+    distance; positive favours the root part). search_bias (>= 0, tau^2): in the search's cost,
+    a moving part explains a point only where it lies nearer to it than the other parts by this
+    margin. units: of the parts, pivots
     and a prismatic joint's states, one of :data:`UNITS`: "metres", or "scan": each scan's
     normalisation scale (the network's, :class:`opalign.data.normalise.Normalisation`), so that
     instances of different sizes pool into one sharper template (:meth:`unit`). cell_share: the

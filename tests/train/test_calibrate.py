@@ -156,14 +156,21 @@ def laptop_train_30():
     return [scan_from_arrays(r) for r in generate_scans("laptop", 30, seed=1, split="train")]
 
 
-def test_calibration_learns_a_second_frame_mode_and_assemble_picks_it(laptop_train_30, laptop_test):
+def _two_mode_stand_in(scans):
+    """(stand-in net, calibration scans, R_rc, the turned mode, in_second (S,) bool): a stand-in
+    that answers 40 % of ``scans`` in :func:`_turned_mode`."""
     R_rc, t_rc = hidden_offsets(7)
     net = StandIn(R_rc, t_rc, perm=[0, 1])
     turned = _turned_mode(R_rc, t_rc)
-    train = calibration_scans(laptop_train_30)
-    in_second = np.arange(len(train)) % 5 < 2  # 40 % of the scans answer in the turned mode
+    train = calibration_scans(scans)
+    in_second = np.arange(len(train)) % 5 < 2
     for scan, second in zip(train, in_second):
         net.learn(scan.points, scan.rows, scan.gt, turned if second else None)
+    return net, train, R_rc, turned, in_second
+
+
+def test_calibration_learns_a_second_frame_mode_and_assemble_picks_it(laptop_train_30, laptop_test):
+    net, train, R_rc, turned, in_second = _two_mode_stand_in(laptop_train_30)
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
     assert np.all(rotation_error_deg(cal.parts.R_rec_canon, R_rc) < 1e-6)
     # A stand-in whose part level is exact gains nothing from the search: predict takes nothing of it.
@@ -198,13 +205,7 @@ def test_the_frames_are_cross_validated_under_the_modes_the_calibration_gives(la
     # The calibration scores its frame corrections and template on the training scans in the
     # mode the classifier chooses without their fold: a scan put in the wrong mode counts
     # against it, in the right one not.
-    R_rc, t_rc = hidden_offsets(7)
-    net = StandIn(R_rc, t_rc, perm=[0, 1])
-    turned = _turned_mode(R_rc, t_rc)
-    train = calibration_scans(laptop_train_30)
-    in_second = np.arange(len(train)) % 5 < 2
-    for scan, second in zip(train, in_second):
-        net.learn(scan.points, scan.rows, scan.gt, turned if second else None)
+    net, train, R_rc, turned, in_second = _two_mode_stand_in(laptop_train_30)
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False)
     assert cal.second is not None
     observations = [observe(net, scan.points, NUM_POINTS, SEED) for scan in train]
@@ -419,13 +420,7 @@ def test_mode_features_end_with_each_modes_distance_to_the_nearest_view(laptop_t
 
 
 def test_a_second_mode_told_by_the_views_round_trips_and_picks_each_scans_mode(laptop_train_30, laptop_test):
-    R_rc, t_rc = hidden_offsets(7)
-    net = StandIn(R_rc, t_rc, perm=[0, 1])
-    turned = _turned_mode(R_rc, t_rc)
-    train = calibration_scans(laptop_train_30)
-    in_second = np.arange(len(train)) % 5 < 2
-    for scan, second in zip(train, in_second):
-        net.learn(scan.points, scan.rows, scan.gt, turned if second else None)
+    net, train, R_rc, turned, in_second = _two_mode_stand_in(laptop_train_30)
     cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, frames=False, template=False)
     first, second, older = cal, cal.second, cal.to_dict()
     # The same mode, its classifier reading the views too.
