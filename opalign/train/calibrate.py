@@ -87,7 +87,7 @@ OTHER_MODE_DEG = 90.0
 #: Fewest training scans (and share of them) that a second mode is fitted on.
 MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE = 10, 0.1
 #: Cross-validated drop of the training scans' mean part rotation error (degrees) that a second
-#: mode must bring to be kept, and that its switch by the views must bring over it.
+#: mode must bring to be kept, and that the views' switch of it must bring over it to be tried.
 MIN_SECOND_MODE_GAIN_DEG = 2.0
 #: How much nearer to the training views (degrees) the other mode's object frame must lie for
 #: the views to switch the mode the classifier chose (:class:`SecondMode`): the view prior's
@@ -176,7 +176,11 @@ class SecondMode:
     switch_views (K, 3, 3) float64 or None: the training scans' GT root rotations, by which the
     mode the classifier chooses is switched where the other mode's object frame lies nearer to
     them by :data:`MODE_SWITCH_MARGIN_DEG` (None: not kept, or a model calibrated before it);
-    error_switched_deg: the training scans' error under the switch (cross-validated), or None.
+    error_switched_deg: the training scans' error (as error_chosen_deg) under the switch, or
+    None. The calibration tries the switch where it lowers that error by
+    :data:`MIN_SECOND_MODE_GAIN_DEG` and keeps it as it keeps the views' classifier
+    (:func:`_better_second_mode`): the box categories' view prior and turn classifier may right
+    a wrongly chosen mode as well as the switch does, or better.
 
     The switch is a mode's share of the view prior: a laptop's wrong mode stands it upside down,
     and the view prior alone could only turn it by the nearest of the cube's turns, which a
@@ -592,11 +596,14 @@ def _fit_mode(observations, labels_gt, R_gt: np.ndarray, t_gt: np.ndarray, rows:
 
 
 def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, axes, pivots, groups,
-                     seed: int, with_views: bool = False) -> tuple[SecondMode, np.ndarray, np.ndarray] | None:
-    """(the second frame mode, in_second (S,) bool: the training scans in it, chosen (S,) bool:
-    the scans its classifier puts in it when fitted without their fold, switched by the other
-    instances' views where the switch is kept (:class:`SecondMode`)), or None where there is
-    none worth keeping (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
+                     seed: int, with_views: bool = False
+                     ) -> tuple[SecondMode, np.ndarray, np.ndarray, np.ndarray | None] | None:
+    """(the second frame mode, without the views' switch, in_second (S,) bool: the training scans
+    in it, chosen (S,) bool: the scans its classifier puts in it when fitted without their fold,
+    switched (S,) bool: those modes switched by the other instances' views (:class:`SecondMode`)
+    or None, where that does not lower the network frame's error by
+    :data:`MIN_SECOND_MODE_GAIN_DEG`), or None where there is no mode worth keeping (module
+    docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
     units: the scans' GT poses; axes, pivots (S, J, 3): their canonical joints, network units;
     groups (S,) int or None: each scan's object instance, for the cross-validation's folds;
     with_views: whether the classifier reads each mode's distance to the training views too
@@ -627,16 +634,16 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
                         fit_classifier(features, in_second), float(in_second.mean()), float(error_first.mean()),
                         float(error_chosen), None if views is None else views.copy())
     # The views' switch of the chosen modes, each scan measured against the other instances'
-    # views; kept where it lowers the error by the gain.
-    distances = np.array([np.concatenate(_mode_view_distances(first, second, o, R_gt[group != group[i], 0]))
-                          for i, o in enumerate(observations)]) if len(np.unique(group)) > 1 else None
-    if distances is not None:
-        switched = _switched(chosen, distances[:, 0], distances[:, 1])
-        error_switched = np.where(switched, errors[:, 1], errors[:, 0]).mean()
-        second.error_switched_deg = float(error_switched)
-        if error_switched <= error_chosen - MIN_SECOND_MODE_GAIN_DEG:
-            second.switch_views, chosen = R_gt[:, 0].copy(), switched
-    return second, in_second, chosen
+    # views: worth trying where it lowers the network frame's error by the gain.
+    switched = None
+    if len(np.unique(group)) > 1:
+        distances = np.array([np.concatenate(_mode_view_distances(first, second, o, R_gt[group != group[i], 0]))
+                              for i, o in enumerate(observations)])
+        modes = _switched(chosen, distances[:, 0], distances[:, 1])
+        second.error_switched_deg = float(np.where(modes, errors[:, 1], errors[:, 0]).mean())
+        if second.error_switched_deg <= error_chosen - MIN_SECOND_MODE_GAIN_DEG:
+            switched = modes
+    return second, in_second, chosen, switched
 
 
 def _scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.ndarray, P: int
@@ -869,12 +876,14 @@ def _template_score(cal: NetCalibration) -> float:
     return 100.0 * iou - rotation
 
 
-def _better_second_mode(incumbent: NetCalibration, with_views: NetCalibration) -> NetCalibration:
-    """Of two calibrations alike but for their second mode, told by the geometry alone
-    (``incumbent``) or by the views too, the second where its :func:`_template_score` beats the
-    first's by :data:`MIN_TEMPLATE_GAIN`; the one kept records both scores."""
-    scores = [_template_score(incumbent), _template_score(with_views)]
-    chosen = with_views if scores[1] >= scores[0] + MIN_TEMPLATE_GAIN else incumbent
+def _better_second_mode(incumbent: NetCalibration, others: list) -> NetCalibration:
+    """Of calibrations alike but for their second mode, told by the geometry alone
+    (``incumbent``), or switched by the views, or told by the views too (``others``), the best
+    of the others where its :func:`_template_score` beats the incumbent's by
+    :data:`MIN_TEMPLATE_GAIN`, else the incumbent; the one kept records every score, in order."""
+    scores = [_template_score(incumbent)] + [_template_score(other) for other in others]
+    best = int(np.argmax(scores[1:])) + 1
+    chosen = others[best - 1] if scores[best] >= scores[0] + MIN_TEMPLATE_GAIN else incumbent
     chosen.template.cross_validated["trials"] = incumbent.template.cross_validated["trials"]
     chosen.template.cross_validated["second_mode_trials"] = scores
     return chosen
@@ -955,7 +964,8 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     groups = None if None in instances else np.array(instances)
     fold = grouped_folds(S, groups, seed=seed)
     cross_validated = len(np.unique(fold)) > 1
-    # The second mode told by the geometry alone, and by the views too: each with its own joints,
+    # The second mode told by the geometry alone (and switched by the views, where that lowers
+    # the network frame's error), and by the views too: each with its own joints,
     # since each mode keeps the joint axes and pivots of its own scans (a door hinged on the other
     # side). The first is the incumbent. Each comes with the training scans' modes as its
     # classifier chooses them without their fold, under which the frames are cross-validated.
@@ -965,12 +975,19 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         found = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, scan_axes, scan_pivots,
                                  groups, seed, with_views)
         if found is not None:
-            second, in_second, chosen = found
-            seconds.append((dataclasses.replace(
+            second, in_second, chosen, switched = found
+            base = dataclasses.replace(
                 calibration, second=second, joint_source=calibration.joint_source.copy(),
                 direction_error_deg=calibration.direction_error_deg.copy(),
                 **dict(zip(("axes_canon", "pivots_canon"),
-                           _mean_joints(scan_axes, scan_pivots, np.flatnonzero(~in_second))))), chosen))
+                           _mean_joints(scan_axes, scan_pivots, np.flatnonzero(~in_second)))))
+            seconds.append((base, chosen))
+            if switched is not None and not with_views:
+                # The geometry's mode switched by the views; the views' classifier reads them already.
+                seconds.append((dataclasses.replace(
+                    base, second=dataclasses.replace(second, switch_views=R_gt[:, 0].copy()),
+                    joint_source=base.joint_source.copy(), direction_error_deg=base.direction_error_deg.copy()),
+                    switched))
     if seconds:
         calibration, modes = seconds[0]
     if template and cross_validated:
@@ -994,9 +1011,11 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         calibration = _best_template([fitted(calibration, modes, units, share) for units in units_tried
                                       for share in cell_shares])
         if len(seconds) > 1:
-            # The views' second mode, with the template built the chosen way.
-            calibration = _better_second_mode(calibration, fitted(*seconds[1], calibration.template.units,
-                                                                  calibration.template.cell_share))
+            # The other second modes (switched by the views, told by the views), with the
+            # template built the chosen way.
+            calibration = _better_second_mode(calibration, [fitted(*other, calibration.template.units,
+                                                                   calibration.template.cell_share)
+                                                            for other in seconds[1:]])
     elif cross_validated:
         _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames, modes)
 

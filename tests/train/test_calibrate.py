@@ -18,7 +18,8 @@ from opalign.data.normalise import Normalisation, sample_indices
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
 from opalign.errors import BadInputError
 from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, MODE_SWITCH_MARGIN_DEG, SEARCH_BIASES, NetCalibration,
-                                     _fit_frames, _fit_label_bias, _mode_features, _num_mode_features, _switched,
+                                     _better_second_mode, _fit_frames, _fit_label_bias, _mode_features,
+                                     _num_mode_features, _switched,
                                      _turn_classifier, assemble, calibrate_net, observe)
 from opalign.train.modes import fit_classifier, grouped_folds
 from opalign.train.views import nearest_view_deg
@@ -482,3 +483,17 @@ def test_the_views_switch_a_mode_the_classifier_gets_wrong_and_the_switch_round_
     del record["second_mode"]["switch_views"], record["second_mode"]["error_switched_deg"]
     older = NetCalibration.from_dict(record, category).second
     assert older.switch_views is None and older.error_switched_deg is None
+
+
+def test_the_best_other_second_mode_is_kept_only_where_it_beats_the_incumbent_by_the_gain():
+    def trial(iou, rotation):
+        return SimpleNamespace(template=SimpleNamespace(cross_validated={"chosen": [iou, rotation], "trials": []}))
+
+    incumbent = trial(0.80, 10.0)  # score 70
+    # The switched mode scores 70.5, the views' 72: the views' is kept, every score recorded.
+    switched, views = trial(0.805, 10.0), trial(0.82, 10.0)
+    kept = _better_second_mode(incumbent, [switched, views])
+    assert kept is views and kept.template.cross_validated["second_mode_trials"] == pytest.approx([70.0, 70.5, 72.0])
+    # Under the gain of 1 over the incumbent, the incumbent stays.
+    assert _better_second_mode(trial(0.80, 10.0), [trial(0.805, 10.0), trial(0.80, 9.6)]).template.cross_validated[
+        "chosen"] == [0.80, 10.0]
