@@ -75,7 +75,7 @@ from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_art
                        posed_sqdist)
 from .boxframe import align_to_faces, surface_normals
 from .turns import turn_features
-from .views import TEMPLATE_WEIGHTS, TURN_MARGIN_DEG, ViewPrior, nearest_view_deg, views_from_list
+from .views import TEMPLATE_WEIGHTS, ViewPrior, nearest_view_deg, views_from_list
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
 FROM_PARTS = -1
@@ -87,12 +87,8 @@ OTHER_MODE_DEG = 90.0
 #: Fewest training scans (and share of them) that a second mode is fitted on.
 MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE = 10, 0.1
 #: Cross-validated drop of the training scans' mean part rotation error (degrees) that a second
-#: mode must bring to be kept, and that the views' switch of it must bring over it to be tried.
+#: mode must bring to be kept.
 MIN_SECOND_MODE_GAIN_DEG = 2.0
-#: How much nearer to the training views (degrees) the other mode's object frame must lie for
-#: the views to switch the mode the classifier chose (:class:`SecondMode`): the view prior's
-#: margin for a turn (:data:`opalign.train.views.TURN_MARGIN_DEG`).
-MODE_SWITCH_MARGIN_DEG = TURN_MARGIN_DEG
 #: Cross-validated gains that make predict take the articulation search's labels (mean part
 #: IoU), and its child poses and joint states (mean part rotation error, degrees).
 MIN_TEMPLATE_IOU_GAIN, MIN_TEMPLATE_ROTATION_GAIN_DEG = 0.01, 0.5
@@ -173,18 +169,6 @@ class SecondMode:
     alone and under the mode the classifier chooses (cross-validated); views (K, 3, 3)
     float64: the training scans' GT root rotations, which the classifier measures each mode's
     object frame against, or None (a model calibrated before them: the geometry alone).
-    switch_views (K, 3, 3) float64 or None: the training scans' GT root rotations, by which the
-    mode the classifier chooses is switched where the other mode's object frame lies nearer to
-    them by :data:`MODE_SWITCH_MARGIN_DEG` (None: not kept, or a model calibrated before it);
-    error_switched_deg: the training scans' error (as error_chosen_deg) under the switch, or
-    None. The calibration tries the switch where it lowers that error by
-    :data:`MIN_SECOND_MODE_GAIN_DEG` and keeps it as it keeps the views' classifier
-    (:func:`_better_second_mode`): the box categories' view prior and turn classifier may right
-    a wrongly chosen mode as well as the switch does, or better.
-
-    The switch is a mode's share of the view prior: a laptop's wrong mode stands it upside down,
-    and the view prior alone could only turn it by the nearest of the cube's turns, which a
-    half turn about the line that bisects the slabs is not (it left such scans 90 degrees off).
     """
 
     parts: Calibration
@@ -196,21 +180,11 @@ class SecondMode:
     error_first_deg: float
     error_chosen_deg: float
     views: np.ndarray | None = None
-    switch_views: np.ndarray | None = None
-    error_switched_deg: float | None = None
 
     def probability(self, first: "NetCalibration", obs: Observation) -> float:
         """P(the observation is in this mode rather than ``first``'s)."""
         return float(self.classifier.probability(
             _mode_features(first.parts, first.net_labels, self.parts, self.net_labels, obs, self.views)))
-
-    def chooses(self, first: "NetCalibration", obs: Observation) -> bool:
-        """Whether the observation is in this mode rather than ``first``'s: as the classifier
-        says, switched by the views where :attr:`switch_views` are kept (:func:`_switched`)."""
-        second = self.probability(first, obs) > 0.5
-        if self.switch_views is None:
-            return second
-        return bool(_switched(np.array([second]), *_mode_view_distances(first, self, obs, self.switch_views))[0])
 
     def to_dict(self) -> dict:
         return {"parts": self.parts.to_dict(), "net_labels": [int(v) for v in self.net_labels],
@@ -218,10 +192,7 @@ class SecondMode:
                 "pivots_canon": np.asarray(self.pivots_canon, dtype=np.float64).tolist(),
                 "classifier": self.classifier.to_dict(), "share": float(self.share),
                 "error_first_deg": float(self.error_first_deg), "error_chosen_deg": float(self.error_chosen_deg),
-                "views": None if self.views is None else np.asarray(self.views, dtype=np.float64).round(6).tolist(),
-                "switch_views": None if self.switch_views is None
-                else np.asarray(self.switch_views, dtype=np.float64).round(6).tolist(),
-                "error_switched_deg": None if self.error_switched_deg is None else float(self.error_switched_deg)}
+                "views": None if self.views is None else np.asarray(self.views, dtype=np.float64).round(6).tolist()}
 
     @classmethod
     def from_dict(cls, obj: dict, num_parts: int, num_joints: int) -> "SecondMode":
@@ -233,13 +204,11 @@ class SecondMode:
             views = None if obj.get("views") is None else views_from_list(obj["views"])
             classifier = ModeClassifier.from_dict(obj["classifier"], _num_mode_features(num_parts, views))
             figures = [float(obj[k]) for k in ("share", "error_first_deg", "error_chosen_deg")]
-            switch = None if obj.get("switch_views") is None else views_from_list(obj["switch_views"])
-            switched = None if obj.get("error_switched_deg") is None else float(obj["error_switched_deg"])
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a second frame mode ({err})") from None
         if not _mode_fits(parts, labels, axes, pivots, num_parts, num_joints):
             raise BadInputError(f"the second frame mode does not have {num_parts} parts and {num_joints} joints")
-        return cls(parts, labels, axes, pivots, classifier, *figures, views, switch, switched)
+        return cls(parts, labels, axes, pivots, classifier, *figures, views)
 
 
 @dataclass
@@ -293,8 +262,8 @@ class NetCalibration:
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
         """The one-mode calibration this observation is in (:meth:`in_mode`), as the second
-        mode says (:meth:`SecondMode.chooses`)."""
-        return self.in_mode(self.second is not None and self.second.chooses(self, obs))
+        mode's classifier says."""
+        return self.in_mode(self.second is not None and self.second.probability(self, obs) > 0.5)
 
     def in_mode(self, second: bool) -> "NetCalibration":
         """The one-mode calibration of the first mode (itself) or, where ``second`` (and there is
@@ -458,24 +427,6 @@ def _mode_features(first_parts: Calibration, first_labels: np.ndarray, second_pa
     return np.concatenate(features)
 
 
-def _mode_view_distances(first: NetCalibration, second: SecondMode, obs: Observation, views: np.ndarray
-                         ) -> tuple[np.ndarray, np.ndarray]:
-    """((1,), (1,)) float64: the angles (degrees) from the observation's root rotation under the
-    first mode and under the second to the nearest of ``views`` (K, 3, 3)."""
-    roots = [calibrated_parts(parts, labels, obs)[0][0]
-             for parts, labels in ((first.parts, first.net_labels), (second.parts, second.net_labels))]
-    return nearest_view_deg(roots[0], views)[None], nearest_view_deg(roots[1], views)[None]
-
-
-def _switched(second: np.ndarray, first_deg: np.ndarray, second_deg: np.ndarray) -> np.ndarray:
-    """(S,) bool: the modes ``second`` (S,) bool (True: the second), each switched where the other
-    mode's angle to the nearest view (first_deg, second_deg (S,)) is smaller by
-    :data:`MODE_SWITCH_MARGIN_DEG`."""
-    chosen_deg = np.where(second, second_deg, first_deg)
-    other_deg = np.where(second, first_deg, second_deg)
-    return np.where(other_deg + MODE_SWITCH_MARGIN_DEG < chosen_deg, ~second, second)
-
-
 def _network_joint(cal: NetCalibration, k: int, spec, obs: Observation, R: np.ndarray, t: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, float]:
     """(pivot (3,), direction (3,), state) of joint k from the calibrated source and parts
@@ -596,14 +547,10 @@ def _fit_mode(observations, labels_gt, R_gt: np.ndarray, t_gt: np.ndarray, rows:
 
 
 def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, axes, pivots, groups,
-                     seed: int, with_views: bool = False
-                     ) -> tuple[SecondMode, np.ndarray, np.ndarray, np.ndarray | None] | None:
-    """(the second frame mode, without the views' switch, in_second (S,) bool: the training scans
-    in it, chosen (S,) bool: the scans its classifier puts in it when fitted without their fold,
-    switched (S,) bool: those modes switched by the other instances' views (:class:`SecondMode`)
-    or None, where that does not lower the network frame's error by
-    :data:`MIN_SECOND_MODE_GAIN_DEG`), or None where there is no mode worth keeping (module
-    docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
+                     seed: int, with_views: bool = False) -> tuple[SecondMode, np.ndarray, np.ndarray] | None:
+    """(the second frame mode, in_second (S,) bool: the training scans in it, chosen (S,) bool:
+    the scans its classifier puts in it when fitted without their fold), or None where there is
+    none worth keeping (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
     units: the scans' GT poses; axes, pivots (S, J, 3): their canonical joints, network units;
     groups (S,) int or None: each scan's object instance, for the cross-validation's folds;
     with_views: whether the classifier reads each mode's distance to the training views too
@@ -633,17 +580,7 @@ def _fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt,
     second = SecondMode(parts, labels, *_mean_joints(axes, pivots, np.flatnonzero(in_second)),
                         fit_classifier(features, in_second), float(in_second.mean()), float(error_first.mean()),
                         float(error_chosen), None if views is None else views.copy())
-    # The views' switch of the chosen modes, each scan measured against the other instances'
-    # views: worth trying where it lowers the network frame's error by the gain.
-    switched = None
-    if len(np.unique(group)) > 1:
-        distances = np.array([np.concatenate(_mode_view_distances(first, second, o, R_gt[group != group[i], 0]))
-                              for i, o in enumerate(observations)])
-        modes = _switched(chosen, distances[:, 0], distances[:, 1])
-        second.error_switched_deg = float(np.where(modes, errors[:, 1], errors[:, 0]).mean())
-        if second.error_switched_deg <= error_chosen - MIN_SECOND_MODE_GAIN_DEG:
-            switched = modes
-    return second, in_second, chosen, switched
+    return second, in_second, chosen
 
 
 def _scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.ndarray, P: int
@@ -876,14 +813,12 @@ def _template_score(cal: NetCalibration) -> float:
     return 100.0 * iou - rotation
 
 
-def _better_second_mode(incumbent: NetCalibration, others: list) -> NetCalibration:
-    """Of calibrations alike but for their second mode, told by the geometry alone
-    (``incumbent``), or switched by the views, or told by the views too (``others``), the best
-    of the others where its :func:`_template_score` beats the incumbent's by
-    :data:`MIN_TEMPLATE_GAIN`, else the incumbent; the one kept records every score, in order."""
-    scores = [_template_score(incumbent)] + [_template_score(other) for other in others]
-    best = int(np.argmax(scores[1:])) + 1
-    chosen = others[best - 1] if scores[best] >= scores[0] + MIN_TEMPLATE_GAIN else incumbent
+def _better_second_mode(incumbent: NetCalibration, with_views: NetCalibration) -> NetCalibration:
+    """Of two calibrations alike but for their second mode, told by the geometry alone
+    (``incumbent``) or by the views too, the second where its :func:`_template_score` beats the
+    first's by :data:`MIN_TEMPLATE_GAIN`; the one kept records both scores."""
+    scores = [_template_score(incumbent), _template_score(with_views)]
+    chosen = with_views if scores[1] >= scores[0] + MIN_TEMPLATE_GAIN else incumbent
     chosen.template.cross_validated["trials"] = incumbent.template.cross_validated["trials"]
     chosen.template.cross_validated["second_mode_trials"] = scores
     return chosen
@@ -964,8 +899,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     groups = None if None in instances else np.array(instances)
     fold = grouped_folds(S, groups, seed=seed)
     cross_validated = len(np.unique(fold)) > 1
-    # The second mode told by the geometry alone (and switched by the views, where that lowers
-    # the network frame's error), and by the views too: each with its own joints,
+    # The second mode told by the geometry alone, and by the views too: each with its own joints,
     # since each mode keeps the joint axes and pivots of its own scans (a door hinged on the other
     # side). The first is the incumbent. Each comes with the training scans' modes as its
     # classifier chooses them without their fold, under which the frames are cross-validated.
@@ -975,19 +909,12 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         found = _fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, scan_axes, scan_pivots,
                                  groups, seed, with_views)
         if found is not None:
-            second, in_second, chosen, switched = found
-            base = dataclasses.replace(
+            second, in_second, chosen = found
+            seconds.append((dataclasses.replace(
                 calibration, second=second, joint_source=calibration.joint_source.copy(),
                 direction_error_deg=calibration.direction_error_deg.copy(),
                 **dict(zip(("axes_canon", "pivots_canon"),
-                           _mean_joints(scan_axes, scan_pivots, np.flatnonzero(~in_second)))))
-            seconds.append((base, chosen))
-            if switched is not None and not with_views:
-                # The geometry's mode switched by the views; the views' classifier reads them already.
-                seconds.append((dataclasses.replace(
-                    base, second=dataclasses.replace(second, switch_views=R_gt[:, 0].copy()),
-                    joint_source=base.joint_source.copy(), direction_error_deg=base.direction_error_deg.copy()),
-                    switched))
+                           _mean_joints(scan_axes, scan_pivots, np.flatnonzero(~in_second))))), chosen))
     if seconds:
         calibration, modes = seconds[0]
     if template and cross_validated:
@@ -1011,11 +938,9 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         calibration = _best_template([fitted(calibration, modes, units, share) for units in units_tried
                                       for share in cell_shares])
         if len(seconds) > 1:
-            # The other second modes (switched by the views, told by the views), with the
-            # template built the chosen way.
-            calibration = _better_second_mode(calibration, [fitted(*other, calibration.template.units,
-                                                                   calibration.template.cell_share)
-                                                            for other in seconds[1:]])
+            # The views' second mode, with the template built the chosen way.
+            calibration = _better_second_mode(calibration, fitted(*seconds[1], calibration.template.units,
+                                                                  calibration.template.cell_share))
     elif cross_validated:
         _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames, modes)
 

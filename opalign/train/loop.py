@@ -377,17 +377,13 @@ def calibration_records(calibration) -> dict:
 
 def second_mode_record(calibration) -> dict | None:
     """The calibration's second frame mode for a model's record: the share of training scans in
-    it and their mean part rotation error (degrees) under the first mode alone, with the
-    classifier's choice and with the views' switch of it (cross-validated), whether the
-    classifier reads the views and whether the switch is kept; None without one."""
+    it and their mean part rotation error (degrees) under the first mode alone and with the
+    classifier's choice, and whether the classifier reads the views; None without one."""
     second = None if calibration is None else calibration.second
     if second is None:
         return None
-    switched = second.error_switched_deg
     return {"share": round(second.share, 3), "error_first_deg": round(second.error_first_deg, 2),
-            "error_chosen_deg": round(second.error_chosen_deg, 2),
-            "error_switched_deg": None if switched is None else round(switched, 2),
-            "views": second.views is not None, "views_switch": second.switch_views is not None}
+            "error_chosen_deg": round(second.error_chosen_deg, 2), "views": second.views is not None}
 
 
 def frames_record(calibration) -> dict | None:

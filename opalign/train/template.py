@@ -98,8 +98,8 @@ class PartTemplate:
     parts output under the network's labels, under the template's], "chosen": [IoU, rotation of
     what predict outputs], "trials": [each template build's IoU points less rotation degrees,
     the calibration's ways of building it in order], "second_mode_trials": [the same score with
-    the second frame mode told by the geometry alone, then each other way tried: switched by
-    the views, told by the views too]} (mean part IoU and rotation error, the latter under the part correspondence the
+    the second frame mode told by the geometry alone, and by the views too, where both were
+    tried]} (mean part IoU and rotation error, the latter under the part correspondence the
     labels give), or None. label_bias: the margin of :func:`part_labels` (in tau^2 of squared
     distance; positive favours the root part). search_bias (>= 0, tau^2): in the search's cost,
     a moving part explains a point only where it lies nearer to it than the other parts by this

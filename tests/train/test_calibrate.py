@@ -17,10 +17,9 @@ from opalign.categories import get_category
 from opalign.data.normalise import Normalisation, sample_indices
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
 from opalign.errors import BadInputError
-from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, MODE_SWITCH_MARGIN_DEG, SEARCH_BIASES, NetCalibration,
-                                     _better_second_mode, _fit_frames, _fit_label_bias, _mode_features,
-                                     _num_mode_features, _switched,
-                                     _turn_classifier, assemble, calibrate_net, observe)
+from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, NetCalibration, _fit_frames, _fit_label_bias,
+                                     _mode_features, _num_mode_features, _turn_classifier, assemble, calibrate_net,
+                                     observe)
 from opalign.train.modes import fit_classifier, grouped_folds
 from opalign.train.views import nearest_view_deg
 from opalign.train.turns import TURN_FEATURES
@@ -444,56 +443,3 @@ def test_a_second_mode_told_by_the_views_round_trips_and_picks_each_scans_mode(l
         NetCalibration.from_dict(record, get_category("laptop"))
     del older["second_mode"]["views"]
     assert NetCalibration.from_dict(older, get_category("laptop")).second.views is None
-
-
-def test_the_views_switch_a_mode_only_where_the_other_lies_nearer_by_the_margin():
-    m = MODE_SWITCH_MARGIN_DEG
-    second = np.array([False, False, True, True, False])
-    first_deg = np.array([10.0 + m + 1.0, 10.0 + m - 1.0, 5.0, 30.0, 10.0])
-    second_deg = np.array([10.0, 10.0, 5.0 + m + 1.0, 20.0, 10.0])
-    # The first scan's other mode lies nearer by more than the margin, the second's by less; the
-    # third's (in the second mode) by more; the fourth's chosen mode is the nearer; the fifth ties.
-    np.testing.assert_array_equal(_switched(second, first_deg, second_deg), [True, False, False, True, False])
-
-
-def test_the_views_switch_a_mode_the_classifier_gets_wrong_and_the_switch_round_trips(laptop_train_30, laptop_test):
-    net, train, R_rc, turned, in_second = _two_mode_stand_in(laptop_train_30)
-    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, frames=False, template=False)
-    second = cal.second
-    # The geometry tells these modes exactly: the switch, scored, has nothing to gain.
-    assert second.switch_views is None and second.error_switched_deg >= second.error_chosen_deg
-    # A classifier that always says the first mode, as a laptop's geometry that cannot tell its
-    # slabs apart: its turned scans come out wrong, unless the views switch them.
-    blind = dataclasses.replace(second.classifier, weights=np.zeros_like(second.classifier.weights), bias=-50.0)
-    views = np.stack([scan.gt.part_rotations[0] for scan in train])
-    category = get_category("laptop")
-    for switch_views in (None, views):
-        cal.second = dataclasses.replace(second, classifier=blind, switch_views=switch_views)
-        record = cal.to_dict()
-        back = NetCalibration.from_dict(record, category)
-        assert back.to_dict() == record
-        for mode in (None, turned):
-            for scan in calibration_scans(laptop_test):
-                net.learn(scan.points, scan.rows, scan.gt, mode)
-                parts, _, _ = assemble(back, category, observe(net, scan.points, NUM_POINTS, SEED))
-                right = np.all(rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations) < 1e-5)
-                # The switch turns no first-mode scan away from the views.
-                assert right == (mode is None or switch_views is not None)
-    # A second mode calibrated before the switch (no "switch_views" key) loads without one.
-    del record["second_mode"]["switch_views"], record["second_mode"]["error_switched_deg"]
-    older = NetCalibration.from_dict(record, category).second
-    assert older.switch_views is None and older.error_switched_deg is None
-
-
-def test_the_best_other_second_mode_is_kept_only_where_it_beats_the_incumbent_by_the_gain():
-    def trial(iou, rotation):
-        return SimpleNamespace(template=SimpleNamespace(cross_validated={"chosen": [iou, rotation], "trials": []}))
-
-    incumbent = trial(0.80, 10.0)  # score 70
-    # The switched mode scores 70.5, the views' 72: the views' is kept, every score recorded.
-    switched, views = trial(0.805, 10.0), trial(0.82, 10.0)
-    kept = _better_second_mode(incumbent, [switched, views])
-    assert kept is views and kept.template.cross_validated["second_mode_trials"] == pytest.approx([70.0, 70.5, 72.0])
-    # Under the gain of 1 over the incumbent, the incumbent stays.
-    assert _better_second_mode(trial(0.80, 10.0), [trial(0.805, 10.0), trial(0.80, 9.6)]).template.cross_validated[
-        "chosen"] == [0.80, 10.0]
