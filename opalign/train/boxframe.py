@@ -1,19 +1,30 @@
-"""The box frame: snap a predicted object frame onto the faces a box-shaped object shows.
+"""The box frame: the object frame a box-shaped object's visible faces fix, up to the box's turns.
 
 A drawer's cabinet, a safe, an oven, a washer or a suitcase is bounded by flat faces at right
 angles, each facing along an axis of the category's canonical frame. The network's frame of
 such an object is often off by tens of degrees (docs/limitations.md); its visible faces are not:
 their surface normals, estimated from each point's nearest neighbours, fix the canonical axes
 up to the box's own turns (the 24 rotations of a cube, :mod:`opalign.train.views`, tell those
-apart). :func:`align_to_faces` moves the frame to the nearest one that the normals support:
-each flat point's normal is paired with the frame axis nearest to it (within
-:data:`FACE_CONE_DEG`), and the rotation that best carries the paired axes onto the normals is
-solved in closed form, then paired again, a few times.
+apart). :func:`align_to_faces` finds that frame from the normals alone, the predicted frame only
+saying where to start and which of the 24 turns to return:
 
-A face seen alone leaves the turn about its own normal free; a weak pull towards the starting
-frame (:data:`START_WEIGHT`) keeps that turn where the network put it. The calibration keeps the
-box frame only where instance-grouped cross-validation says it lowers the rotation error
-(:mod:`opalign.train.calibrate`): a scissors' blades have no faces at right angles.
+- the up axis (canonical +y, SPEC section 1): starting from the predicted frame's, the axis
+  that the flat points' normals lie along or across, each within a cone (:data:`UP_CONES_DEG`,
+  narrowing): the top eigenvector of the along normals' scatter less the across normals';
+- the turn about it: the across normals' directions about the up axis, taken modulo a quarter
+  turn, gather where the box's side faces point, and the densest direction
+  (:data:`YAW_WIDTH_DEG`) sets the other two axes.
+
+A part moving about the vertical (a safe's or a washer's door) leaves the up axis alone and
+shows its faces at its own angle about it; the box's faces are most of what is seen, so the
+densest direction is the box's. The earlier way, pairing each normal with the frame axis nearest
+to it within 30 degrees and solving for the frame, was pulled by such a door and could not move
+a frame more than 30 degrees off (on the shipped safe's test scans, its frame was 10.6 degrees
+from every turn of the true one in the median; this frame, 4.3). Where no face lies along or
+across the up axis, it stays the predicted frame's, and where none lies across it, the turn about
+it too. The calibration keeps the box frame only where instance-grouped cross-validation says it
+lowers the rotation error (:mod:`opalign.train.calibrate`): a scissors' blades have no faces at
+right angles.
 
 Column vectors: R (3, 3) maps canonical to scan frame, x = R q + t.
 """
@@ -21,24 +32,34 @@ Column vectors: R (3, 3) maps canonical to scan frame, x = R q + t.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..errors import ShapeError
 
-__all__ = ["FACE_CONE_DEG", "FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "align_to_faces", "normal_rows",
-           "surface_normals"]
+__all__ = ["FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "TURNS", "UP_CONES_DEG", "YAW_WIDTH_DEG", "align_to_faces",
+           "normal_rows", "surface_normals"]
 
+#: (24, 3, 3) float64: the rotations of the cube onto itself (the box's turns), the identity first.
+TURNS = Rotation.create_group("O").as_matrix()
+TURNS = TURNS[np.argsort(-np.trace(TURNS, axis1=1, axis2=2), kind="stable")]
 #: Neighbours of each point whose covariance gives its normal (of a 1024-point cloud), and the
 #: points whose normals are estimated (an even subset: the faces need no more).
 NORMAL_NEIGHBOURS, NORMAL_POINTS = 16, 256
 #: A point is on a face where its neighbourhood's smallest covariance eigenvalue is at most this
 #: share of their sum (0 on a plane, 1/3 for isotropic scatter); edges, handles and noise are left out.
 FLATNESS_MAX = 0.05
-#: A normal pairs with the frame axis within this angle of it; others (a door opened part way,
-#: a rounded edge) do not pull.
-FACE_CONE_DEG = 30.0
-#: Pairing rounds; the pairing is usually settled after two or three.
-ROUNDS = 10
-#: The starting frame's pull, as a share of the paired normals' count.
+#: The cones (degrees) within which a normal lies along or across the up axis, one per round of
+#: its refinement: wide first, to reach the faces from a predicted frame tens of degrees off,
+#: then narrow, so a door or a bevel partly turned does not pull.
+UP_CONES_DEG = (40.0, 20.0, 15.0, 15.0, 15.0)
+#: The width (degrees) of the kernel over the side faces' directions about the up axis; a
+#: direction closer than twice it to the densest is the same face.
+YAW_WIDTH_DEG = 6.0
+#: The directions about the up axis the density is evaluated at (a quarter turn's, modulo which
+#: the side faces repeat, in steps of 0.25 degrees).
+YAW_STEPS = 360
+#: The predicted up axis's pull in the refinement, as a share of the normals' count: it settles
+#: the up axis where the faces leave it free (one face seen alone).
 START_WEIGHT = 0.01
 
 
@@ -69,31 +90,48 @@ def surface_normals(points: np.ndarray, k: int = NORMAL_NEIGHBOURS, num: int = N
     return vectors[:, :, 0], np.clip(flatness, 0.0, 1.0 / 3.0)
 
 
+def _up_axis(normals: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """(3,) float64 unit: the up axis the flat normals (m, 3) support, refined from ``up`` (3,)
+    unit (module docstring), on ``up``'s side."""
+    for cone in np.radians(UP_CONES_DEG):
+        c = normals @ up
+        along, across = normals[np.abs(c) >= np.cos(cone)], normals[np.abs(c) <= np.sin(cone)]
+        scatter = along.T @ along - across.T @ across + START_WEIGHT * len(normals) * np.outer(up, up)
+        axis = np.linalg.eigh(scatter)[1][:, -1]
+        up = axis if axis @ up >= 0 else -axis
+    return up
+
+
+def _side_direction(normals: np.ndarray, up: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(3,) float64 unit, across ``up`` (3,) unit: the densest direction of the flat normals
+    (m, 3) across the up axis, modulo a quarter turn about it; ``x`` (3,) unit across ``up``
+    where no normal lies across it."""
+    across = normals[np.abs(normals @ up) <= np.sin(np.radians(UP_CONES_DEG[-1]))]
+    if len(across) == 0:
+        return x
+    y = np.cross(up, x)
+    # Four times the angle about the up axis: a box's four sides fall on one direction.
+    angles = 4.0 * np.arctan2(across @ y, across @ x)
+    grid = np.arange(YAW_STEPS) * (2.0 * np.pi / YAW_STEPS)
+    kappa = 1.0 / np.radians(4.0 * YAW_WIDTH_DEG) ** 2
+    density = np.exp(kappa * (np.cos(grid[:, None] - angles[None, :]) - 1.0)).sum(axis=1)
+    angle = grid[int(np.argmax(density))] / 4.0
+    return np.cos(angle) * x + np.sin(angle) * y
+
+
 def align_to_faces(R: np.ndarray, normals: np.ndarray, flatness: np.ndarray) -> np.ndarray:
-    """(3, 3) float64: the frame nearest to R (3, 3) whose axes the flat points' normals
-    (normals (n, 3) unit, flatness (n,), :func:`surface_normals`) lie along (module docstring);
-    R itself where no normal pairs with an axis."""
+    """(3, 3) float64: of the frames whose axes the flat points' normals (normals (n, 3) unit,
+    flatness (n,), :func:`surface_normals`) lie along (module docstring), the one nearest to R
+    (3, 3), a proper rotation; R itself where no flat normal lies along or across its up axis
+    (canonical +y)."""
     R = np.asarray(R, dtype=np.float64)
     n = np.asarray(normals, dtype=np.float64)[np.asarray(flatness) <= FLATNESS_MAX]
-    start = R
-    cos_cone = np.cos(np.radians(FACE_CONE_DEG))
-    paired = None
-    for _ in range(ROUNDS):
-        c = n @ R  # each normal in the frame's axes
-        axis = np.argmax(np.abs(c), axis=1)
-        along = c[np.arange(len(c)), axis]
-        close = np.abs(along) >= cos_cone
-        if not close.any():
-            return R
-        # Each normal's signed axis (0 unpaired); the same pairing again gives the same frame.
-        pairing = np.where(close, (axis + 1) * np.sign(along), 0)
-        if paired is not None and np.array_equal(pairing, paired):
-            break
-        paired = pairing
-        targets = np.zeros((int(close.sum()), 3))
-        targets[np.arange(len(targets)), axis[close]] = np.sign(along[close])
-        # Maximise sum n_i . R e_i + w tr(R^T R_start): the orthogonal Procrustes solution.
-        M = n[close].T @ targets + START_WEIGHT * len(targets) * start
-        u, _, vt = np.linalg.svd(M)
-        R = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
-    return R
+    c = np.abs(n @ R[:, 1])
+    if not ((c >= np.cos(np.radians(UP_CONES_DEG[0]))) | (c <= np.sin(np.radians(UP_CONES_DEG[0])))).any():
+        return R
+    up = _up_axis(n, R[:, 1])
+    x = R[:, 0] - (R[:, 0] @ up) * up  # the predicted frame's x, across the up axis
+    x = _side_direction(n, up, x / np.linalg.norm(x))
+    faces = np.stack([x, up, np.cross(x, up)], axis=1)
+    turned = faces @ TURNS
+    return turned[int(np.argmax(np.einsum("kij,ij->k", turned, R)))]

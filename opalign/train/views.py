@@ -34,18 +34,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import BadInputError, ShapeError
+from .boxframe import TURNS
 from .modes import ModeClassifier
 from .turns import TURN_FEATURES
 
-__all__ = ["TEMPLATE_WEIGHTS", "TURNS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "nearest_view_deg",
+__all__ = ["TEMPLATE_WEIGHTS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "nearest_view_deg",
            "views_from_list"]
 
-#: (24, 3, 3) float64: the rotations of the cube onto itself, the identity first.
-TURNS = Rotation.create_group("O").as_matrix()
-TURNS = TURNS[np.argsort(-np.trace(TURNS, axis1=1, axis2=2), kind="stable")]
 #: How much closer to the training views (degrees) a turn must bring the frame to replace the
 #: network's. With the nearest view alone choosing, the shipped models' cross-validated errors
 #: moved by under 1.5 degrees between 10 and 30 (5 turned too many laptop and eyeglasses scans).

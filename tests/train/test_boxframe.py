@@ -1,4 +1,4 @@
-"""The box frame: normals against a scipy reference, and the snap onto a box's faces."""
+"""The box frame: normals against a scipy reference, and the frame a box's faces fix."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import ShapeError
-from opalign.train.boxframe import FLATNESS_MAX, align_to_faces, surface_normals
+from opalign.train.boxframe import FLATNESS_MAX, TURNS, align_to_faces, surface_normals
 
 
 def _reference_normals(points, k):
@@ -67,17 +67,63 @@ def test_normals_refuse_too_few_points():
         surface_normals(np.zeros((100, 2)))
 
 
+def _door(n, seed, size=(0.6, 0.4, 0.5), swing_deg=30.0):
+    """(n, 3) points on the outside of a door as wide and tall as the box's front (+z) face,
+    hinged at its left front edge and swung open by swing_deg about the vertical (+y)."""
+    rng = np.random.default_rng(seed)
+    half = np.asarray(size) / 2
+    local = np.c_[rng.uniform(0, size[0], n), rng.uniform(-half[1], half[1], n), np.zeros(n)]
+    swing = Rotation.from_rotvec([0.0, -np.radians(swing_deg), 0.0]).as_matrix()
+    return local @ swing.T + np.array([-half[0], 0.0, half[2]])
+
+
+def _angle_deg(A, B):
+    return np.degrees(Rotation.from_matrix(A.T @ B).magnitude())
+
+
 @settings(max_examples=25, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.floats(0.0, 25.0))
-def test_a_frame_off_by_up_to_25_degrees_snaps_onto_the_box(seed, off_deg):
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 35.0))
+def test_a_frame_off_by_up_to_35_degrees_lands_on_the_box(seed, off_deg):
     R_true = Rotation.random(random_state=seed).as_matrix()
     points = _box_faces(1024, seed) @ R_true.T + np.array([0.1, -0.2, 1.5])
     axis = np.random.default_rng(seed).normal(size=3)
     start = R_true @ Rotation.from_rotvec(np.radians(off_deg) * axis / np.linalg.norm(axis)).as_matrix()
-    snapped = align_to_faces(start, *surface_normals(points))
-    # The faces' edges blur the normals near them (up to 1.25 deg from the true frame itself);
-    # the start's weak pull costs a little more: at most 1.54 deg over 1,500 random cases.
-    assert np.degrees(Rotation.from_matrix(snapped.T @ R_true).magnitude()) < 2.0
+    found = align_to_faces(start, *surface_normals(points))
+    # The faces' edges blur the normals near them; the turn about the up axis is read off a
+    # grid of a quarter degree.
+    assert _angle_deg(found, R_true) < 1.5
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(15.0, 75.0))
+def test_a_door_swung_open_does_not_pull_the_frame(seed, swing_deg):
+    # The box's top and side, and its door swung open in front, showing half the side's area:
+    # the side faces' direction about the vertical is densest on the box's. (Pairing each normal with the frame axis
+    # within 30 degrees, the earlier way, went half way to a door swung 15-25 degrees.)
+    R_true = Rotation.random(random_state=seed).as_matrix()
+    points = np.r_[_box_faces(800, seed, faces=(0, 1)), _door(200, seed, swing_deg=swing_deg)] @ R_true.T
+    tilt = Rotation.from_rotvec(np.radians(10.0) * np.array([1.0, 0.0, 1.0]) / np.sqrt(2)).as_matrix()
+    found = align_to_faces(R_true @ tilt, *surface_normals(points))
+    assert _angle_deg(found, R_true) < 1.5
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_the_frame_turns_with_the_points(seed):
+    rng = np.random.default_rng(seed)
+    R_true = Rotation.random(random_state=seed).as_matrix()
+    points = _box_faces(600, seed) @ R_true.T
+    start = R_true @ Rotation.from_rotvec(rng.uniform(-0.4, 0.4, 3)).as_matrix()
+    normals, flatness = surface_normals(points)
+    Q = Rotation.random(random_state=seed + 1).as_matrix()
+    found = align_to_faces(start, normals, flatness)
+    np.testing.assert_allclose(align_to_faces(Q @ start, normals @ Q.T, flatness), Q @ found, atol=1e-9)
+    np.testing.assert_allclose(found.T @ found, np.eye(3), atol=1e-12)
+    assert np.isclose(np.linalg.det(found), 1.0)
+    # A turned start lands on the same frame turned alike; another of the box's axes is then the
+    # start's up, so the normals blurred at the faces' edges weigh a little otherwise.
+    for turn in TURNS[1:]:
+        assert _angle_deg(align_to_faces(start @ turn, normals, flatness), found @ turn) < 1.5
 
 
 def test_one_face_leaves_the_turn_about_its_normal_where_it_was():
@@ -89,7 +135,7 @@ def test_one_face_leaves_the_turn_about_its_normal_where_it_was():
     snapped = align_to_faces(start, *surface_normals(points))
     # The tilt is taken out, the turn about the normal stays.
     np.testing.assert_allclose(snapped[:, 2], R_true[:, 2], atol=6e-3)  # 0.3 degrees: the start pulls
-    assert np.degrees(Rotation.from_matrix(snapped.T @ (R_true @ turn)).magnitude()) < 0.5
+    assert _angle_deg(snapped, R_true @ turn) < 0.5
 
 
 def test_no_flat_point_or_no_face_near_an_axis_leaves_the_frame():

@@ -9,7 +9,8 @@ from scipy.spatial.transform import Rotation
 from opalign.errors import BadInputError, ShapeError
 from opalign.train.modes import ModeClassifier
 from opalign.train.turns import TURN_FEATURES
-from opalign.train.views import TURN_MARGIN_DEG, TURN_WINDOW_DEG, TURNS, ViewPrior, nearest_view_deg
+from opalign.train.boxframe import TURNS
+from opalign.train.views import TURN_MARGIN_DEG, TURN_WINDOW_DEG, ViewPrior, nearest_view_deg
 
 
 def _views(n, seed, yaw_deg=20.0, pitch=(10.0, 40.0)):
