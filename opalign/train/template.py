@@ -86,8 +86,10 @@ class PartTemplate:
 
     parts: P arrays (M_p, 3) float32, each part's points at rest. axes[k] (H_k, 3) unit and
     pivots[k] (H_k, 3) float64: joint k's hinge hypotheses in its parent's frame (the axis signed
-    like the category's nominal one; a prismatic joint's pivot is unused). states (J, 2)
-    float64: the range of states searched (radians or metres, signed like the axes).
+    like the category's nominal one; a prismatic joint's pivot is unused). states[k] (H_k, 2)
+    float64: the range of states searched at each hinge (radians or metres, signed like the
+    axes): a door hinged on the left opens the other way from one hinged on the right, and
+    searched over both ways at both hinges it could be found swung into its box.
     use_labels, use_poses, use_root: whether predict takes the search's labels, its child poses
     and joint states, and its refined root pose with them (the calibration keeps each only where
     cross-validation says it helps; without the child poses, the labels are those of the
@@ -113,7 +115,7 @@ class PartTemplate:
     parts: list
     axes: list
     pivots: list
-    states: np.ndarray
+    states: list
     use_labels: bool = True
     use_poses: bool = True
     use_root: bool = False
@@ -141,8 +143,9 @@ class PartTemplate:
             extent = self.extent
             tau = TAU_FRACTION * extent
             grids = [part_grid(p, extent) for p in self.parts]
-            coarse = [[_motion(spec.type, a, c, np.linspace(*self.states[k], COARSE_STATES))
-                       for a, c in zip(self.axes[k], self.pivots[k])] for k, spec in enumerate(category.joints)]
+            coarse = [[_motion(spec.type, a, c, np.linspace(*span, COARSE_STATES))
+                       for a, c, span in zip(self.axes[k], self.pivots[k], self.states[k])]
+                      for k, spec in enumerate(category.joints)]
             self._setup = grids, tau, coarse
         return self._setup
 
@@ -150,7 +153,7 @@ class PartTemplate:
         return {"parts": [np.asarray(p, dtype=np.float64).round(5).tolist() for p in self.parts],
                 "axes": [np.asarray(a).tolist() for a in self.axes],
                 "pivots": [np.asarray(c).tolist() for c in self.pivots],
-                "states": np.asarray(self.states).tolist(),
+                "states": [np.asarray(s).tolist() for s in self.states],
                 "use_labels": bool(self.use_labels), "use_poses": bool(self.use_poses),
                 "use_root": bool(self.use_root),
                 "cross_validated": self.cross_validated, "label_bias": float(self.label_bias),
@@ -165,7 +168,9 @@ class PartTemplate:
             parts = [np.asarray(p, dtype=np.float32).reshape(-1, 3) for p in obj["parts"]]
             axes = [np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in obj["axes"]]
             pivots = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in obj["pivots"]]
-            states = np.asarray(obj["states"], dtype=np.float64)
+            # Templates calibrated before the ranges were per hinge have one range per joint.
+            states = [np.asarray(s, dtype=np.float64).reshape(-1, 2) for s in obj["states"]]
+            states = [np.repeat(s, len(a), axis=0) if len(s) == 1 else s for s, a in zip(states, axes)]
             flags = bool(obj["use_labels"]), bool(obj["use_poses"]), bool(obj.get("use_root", False))
             figures = obj.get("cross_validated")
             figures = None if figures is None else {k: [float(v) for v in figures[k]] for k in CROSS_VALIDATED
@@ -177,10 +182,10 @@ class PartTemplate:
             share = float(obj.get("cell_share", 0.0))
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a part template ({err})") from None
-        arrays = parts + axes + pivots + [states]
-        if (len(parts) != P or len(axes) != J or len(pivots) != J or states.shape != (J, 2)
-                or any(len(p) == 0 for p in parts) or any(len(a) == 0 or a.shape != c.shape
-                                                          for a, c in zip(axes, pivots))
+        arrays = parts + axes + pivots + states
+        if (len(parts) != P or len(axes) != J or len(pivots) != J or len(states) != J
+                or any(len(p) == 0 for p in parts) or any(len(a) == 0 or a.shape != c.shape or s.shape != (len(a), 2)
+                                                          for a, c, s in zip(axes, pivots, states))
                 or not all(np.isfinite(a).all() for a in arrays) or not np.isfinite(biases).all()
                 or biases[1] < 0 or units not in UNITS or not 0.0 <= share <= 1.0
                 or not all(np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6) for a in axes)):
@@ -210,12 +215,12 @@ def _thin(chunks: list, cell: float, n: int, rng: np.random.Generator, share: fl
 
 
 def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int, one: bool = False
-            ) -> tuple[np.ndarray, np.ndarray]:
-    """(axes (H, 3), pivots (H, 3)): one or two hinge hypotheses from the scans' canonical axes
-    (S, 3) unit and pivots (S, 3): two where the pivots (across the mean axis) form two clusters
-    of at least MIN_HINGE_SHARE each, MIN_HINGE_SEPARATION * extent apart (a door hinged on
-    the left or on the right). ``one``: the mean hinge only (a prismatic joint's pivot means
-    nothing)."""
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(axes (H, 3), pivots (H, 3), hinge (S,) int64: each scan's): one or two hinge hypotheses
+    from the scans' canonical axes (S, 3) unit and pivots (S, 3): two where the pivots (across
+    the mean axis) form two clusters of at least MIN_HINGE_SHARE each, MIN_HINGE_SEPARATION *
+    extent apart (a door hinged on the left or on the right). ``one``: the mean hinge only (a
+    prismatic joint's pivot means nothing)."""
     from sklearn.cluster import KMeans
 
     mean_axis = axes.mean(axis=0) / np.linalg.norm(axes.mean(axis=0))
@@ -233,8 +238,8 @@ def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int, one:
         a1, c1 = summary(split == 1)
         gap = np.linalg.norm(across[split == 0].mean(axis=0) - across[split == 1].mean(axis=0))
         if share >= MIN_HINGE_SHARE and gap >= MIN_HINGE_SEPARATION * extent:
-            return np.stack([a0, a1]), np.stack([c0, c1])
-    return whole[0][None], whole[1][None]
+            return np.stack([a0, a1]), np.stack([c0, c1]), split.astype(np.int64)
+    return whole[0][None], whole[1][None], np.zeros(len(axes), dtype=np.int64)
 
 
 def build_template(category: Category, part_points: list, axes: np.ndarray, pivots: np.ndarray,
@@ -256,15 +261,18 @@ def build_template(category: Category, part_points: list, axes: np.ndarray, pivo
     extent = float((allpts.max(axis=0) - allpts.min(axis=0)).max())
     parts = [_thin([c for c in chunks if len(c)], CELL_FRACTION * extent, TEMPLATE_POINTS, rng, cell_share)
              for chunks in part_points]
-    hinge_axes, hinge_pivots = [], []
-    ranges = np.zeros((category.num_joints, 2))
+    hinge_axes, hinge_pivots, ranges = [], [], []
     for k in range(category.num_joints):
-        a, c = _hinges(axes[:, k], pivots[:, k], extent, seed, one=category.joints[k].type == PRISMATIC)
+        a, c, hinge = _hinges(axes[:, k], pivots[:, k], extent, seed, one=category.joints[k].type == PRISMATIC)
         hinge_axes.append(a)
         hinge_pivots.append(c)
-        lo, hi = float(states[:, k].min()), float(states[:, k].max())
-        pad = STATE_PAD * max(hi - lo, 1e-6)
-        ranges[k] = lo - pad, hi + pad
+        span = np.zeros((len(a), 2))
+        for h in range(len(a)):
+            at = states[hinge == h, k]
+            lo, hi = float(at.min()), float(at.max())
+            pad = STATE_PAD * max(hi - lo, 1e-6)
+            span[h] = lo - pad, hi + pad
+        ranges.append(span)
     return PartTemplate(parts, hinge_axes, hinge_pivots, ranges, units=units, cell_share=cell_share)
 
 
@@ -368,8 +376,8 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
         R_inv, t_inv = _inverse(M_R[spec.child][None], M_t[spec.child][None])
         sqd[spec.child] = grids[spec.child].query(q @ R_inv[0].T + t_inv[0])[1]
 
-    def coarse_state(k: int, i: int) -> float:
-        lo, hi = template.states[k]
+    def coarse_state(k: int, h: int, i: int) -> float:
+        lo, hi = template.states[k][h]
         return lo + i * (hi - lo) / (COARSE_STATES - 1)
 
     # Two moving parts on the root start from the best pair of their coarse states: searched in
@@ -386,7 +394,7 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
         best = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
         start = [divmod(int(b), COARSE_STATES) for b in best]
         for k, (h, i) in enumerate(start):
-            place(k, template.axes[k][h], template.pivots[k][h], coarse_state(k, i))
+            place(k, template.axes[k][h], template.pivots[k][h], coarse_state(k, h, i))
 
     for r in range(ROUNDS if J > 1 else 1):
         for k, spec in enumerate(category.joints):
@@ -397,8 +405,8 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
                 tried = [costs(k, floor, *motions) for motions in coarse[k]]
                 h, i = np.unravel_index(int(np.argmin(tried)), (len(tried), COARSE_STATES))
             axis, pivot = template.axes[k][h], template.pivots[k][h]
-            step = (template.states[k][1] - template.states[k][0]) / (COARSE_STATES - 1)
-            fine = coarse_state(k, i) + np.linspace(-step, step, FINE_STATES)
+            step = np.ptp(template.states[k][h]) / (COARSE_STATES - 1)
+            fine = coarse_state(k, h, i) + np.linspace(-step, step, FINE_STATES)
             place(k, axis, pivot, float(fine[int(np.argmin(costs(k, floor, *_motion(spec.type, axis, pivot, fine))))]))
     return M_R, M_t, sqd, found
 

@@ -68,8 +68,14 @@ def test_template_finds_the_hinges_and_the_state_range():
     assert len(template.axes[0]) == 2  # left and right
     np.testing.assert_allclose(sorted(template.pivots[0][:, 0]), [-0.18, 0.18], atol=0.02)
     np.testing.assert_allclose(template.axes[0], np.tile(Y, (2, 1)), atol=1e-9)
-    lo, hi = template.states[0]
-    assert lo < states.min() and hi > states.max()
+    # Each hinge searches the states its own doors open by: the left one's negative, the right one's
+    # positive, each covering its scans' with a margin.
+    for h in range(2):
+        left = template.pivots[0][h, 0] < 0
+        lo, hi = template.states[0][h]
+        mine = states[states < 0] if left else states[states > 0]
+        assert lo < mine.min() and hi > mine.max()
+        assert (hi < 0.0) if left else (lo > 0.0)
     assert all(len(p) <= 4096 for p in template.parts)
     one_side, _ = _washer_template(("left",))
     assert len(one_side.axes[0]) == 1
@@ -88,7 +94,7 @@ def test_search_finds_the_state_the_hinge_and_the_segmentation(side, opening, ro
     R, t = Rotation.from_rotvec(rotvec).as_matrix(), rng.normal(size=3)
     x, labels = _observe([WASHER_BODY, door], R, t, rng)
     found = fit_articulation(WASHER, get_category("washer"), R, t, x)
-    step = np.ptp(WASHER.states[0]) / (COARSE_STATES - 1)
+    step = max(np.ptp(span) for span in WASHER.states[0]) / (COARSE_STATES - 1)
     assert found.states[0] == pytest.approx(state, abs=step)
     assert np.linalg.norm(found.pivots[0] - (R @ HINGES[side] + t) - found.directions[0] * (
         found.directions[0] @ (found.pivots[0] - (R @ HINGES[side] + t)))) < 0.03
@@ -133,7 +139,7 @@ def test_search_settles_two_moving_parts_together():
     R, t = Rotation.random(random_state=6).as_matrix(), np.zeros(3)
     x, labels = _observe(posed, R, t, rng)
     found = fit_articulation(template, get_category("basket"), R, t, x)
-    step = np.ptp(template.states, axis=1).max() / (COARSE_STATES - 1)
+    step = max(np.ptp(span) for spans in template.states for span in spans) / (COARSE_STATES - 1)
     np.testing.assert_allclose(found.states, truth, atol=step)
     assert np.mean(found.labels == labels) > 0.95
 
@@ -153,7 +159,12 @@ def test_template_round_trip_and_refusals():
     assert PartTemplate.from_dict(older, cat).label_bias == 0.0
     for a, b in zip(back.parts + back.axes + back.pivots, WASHER.parts + WASHER.axes + WASHER.pivots):
         np.testing.assert_allclose(a, b, atol=1e-5)
-    np.testing.assert_array_equal(back.states, WASHER.states)
+    for a, b in zip(back.states, WASHER.states):
+        np.testing.assert_array_equal(a, b)
+    # A template saved before the state ranges were per hinge has one range per joint, for each
+    # of its hinges.
+    per_joint = PartTemplate.from_dict({**template.to_dict(), "states": [[-2.0, 2.0]]}, cat)
+    np.testing.assert_array_equal(per_joint.states[0], [[-2.0, 2.0], [-2.0, 2.0]])
     rng = np.random.default_rng(7)
     x, _ = _observe([WASHER_BODY, _rotate(WASHER_DOOR, Y, HINGES["left"], -1.0)], np.eye(3), np.zeros(3), rng)
     assert fit_articulation(back, cat, np.eye(3), np.zeros(3), x).states[0] == pytest.approx(
@@ -163,7 +174,8 @@ def test_template_round_trip_and_refusals():
     with pytest.raises(BadInputError, match="does not fit category 'basket'"):
         PartTemplate.from_dict(good, get_category("basket"))
     for broken in ({**good, "axes": [[[0.0, 2.0, 0.0], [0.0, 1.0, 0.0]]]},
-                   {**good, "states": [[0.0, float("nan")]]}, {**good, "label_bias": float("inf")},
+                   {**good, "states": [[0.0, float("nan")]]}, {**good, "states": [[[0.0, 1.0]] * 3]},
+                   {**good, "label_bias": float("inf")},
                    {**good, "parts": [good["parts"][0], []]}):
         with pytest.raises(BadInputError, match="does not fit"):
             PartTemplate.from_dict(broken, cat)
