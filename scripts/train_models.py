@@ -103,7 +103,10 @@ def recalibrate_category(category: str, args, log: logging.Logger) -> dict:
     model = Path(args.work) / f"{category}.pt"
     record = json.loads((Path(args.out) / f"{category}.json").read_text())
     method = OPAlignMethod.load(str(model))
-    config = TrainConfig.from_dict(method.record_["config"])
+    # The calibration reads as many training scans as this version's default does.
+    scans = TrainConfig(category).calibration_scans
+    config = TrainConfig.from_dict({**method.record_["config"], "calibration_scans": scans})
+    method.record_["config"] = record["config"] = config.to_dict()
     data = load_training_set(config, workers=2)
     start = time.perf_counter()
     calibration = calibrate_net(method.net_, data.calibration, category, config.num_points, PREDICT_SEED)
