@@ -16,15 +16,16 @@ saying where to start and which of the 24 turns to return:
   (:data:`YAW_WIDTH_DEG`) sets the other two axes.
 
 A part moving about the vertical (a safe's or a washer's door) leaves the up axis alone and
-shows its faces at its own angle about it; the box's faces are most of what is seen, so the
-densest direction is the box's. The earlier way, pairing each normal with the frame axis nearest
-to it within 30 degrees and solving for the frame, was pulled by such a door and could not move
-a frame more than 30 degrees off (on the shipped safe's test scans, its frame was 10.6 degrees
-from every turn of the true one in the median; this frame, 4.3). Where no face lies along or
-across the up axis, it stays the predicted frame's, and where none lies across it, the turn about
-it too. The calibration keeps the box frame only where instance-grouped cross-validation says it
-lowers the rotation error (:mod:`opalign.train.calibrate`): a scissors' blades have no faces at
-right angles.
+shows its faces at its own angle about it; where the box's faces are most of what is seen, the
+densest direction is the box's. The earlier way, pairing each normal with the frame axis
+nearest to it within 30 degrees and solving for the frame, was pulled by such a door and could
+not move a frame more than 30 degrees off: on 50 of the shipped safe's test scans, its frame was
+10.6 degrees from every turn of the true one in the median, this frame 4.3 (though 30 % of them
+stay more than 20 degrees off, docs/limitations.md). Where no face lies along or across the up
+axis, it stays the predicted frame's, and where none lies across it, the turn about it too. The
+calibration keeps the box frame only where instance-grouped cross-validation says it lowers the
+rotation error (:mod:`opalign.train.calibrate`): a scissors' blades have no faces at right
+angles.
 
 Column vectors: R (3, 3) maps canonical to scan frame, x = R q + t.
 """
@@ -36,8 +37,8 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ShapeError
 
-__all__ = ["FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "TURNS", "UP_CONES_DEG", "YAW_WIDTH_DEG", "align_to_faces",
-           "normal_rows", "surface_normals"]
+__all__ = ["FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "TURNS", "UP_CONES_DEG", "YAW_WIDTH_DEG",
+           "align_to_faces", "normal_rows", "surface_normals"]
 
 #: (24, 3, 3) float64: the rotations of the cube onto itself (the box's turns), the identity first.
 TURNS = Rotation.create_group("O").as_matrix()
@@ -52,8 +53,8 @@ FLATNESS_MAX = 0.05
 #: its refinement: wide first, to reach the faces from a predicted frame tens of degrees off,
 #: then narrow, so a door or a bevel partly turned does not pull.
 UP_CONES_DEG = (40.0, 20.0, 15.0, 15.0, 15.0)
-#: The width (degrees) of the kernel over the side faces' directions about the up axis; a
-#: direction closer than twice it to the densest is the same face.
+#: The width (degrees) of the kernel over the side faces' directions about the up axis: about
+#: how far the normals of one face scatter.
 YAW_WIDTH_DEG = 6.0
 #: The directions about the up axis the density is evaluated at (a quarter turn's, modulo which
 #: the side faces repeat, in steps of 0.25 degrees).
