@@ -50,8 +50,7 @@ TURN_MARGIN_DEG = 15.0
 #: The turns scored by the template: those within this many degrees (margin included) of the nearest.
 TURN_WINDOW_DEG = 30.0
 #: The template weights the calibration tries (degrees per unit of the fit cost, which runs from 0,
-#: every point explained, to 1). The shipped models' calibrations chose 200 (suitcase, scissors,
-#: drawer), 1,000 (oven) and 3,000 (basket, washer); the safe's, the nearest view alone.
+#: every point explained, to 1); docs/results.md lists what each shipped model's calibration chose.
 TEMPLATE_WEIGHTS = (200.0, 1000.0, 3000.0)
 
 
