@@ -173,16 +173,18 @@ def _shipped_records(key: str):
 
 def template_table() -> list[str]:
     """What predict takes of each shipped model's articulation search, from its record."""
-    lines = ["| category | units | cell share | template labels | search poses | root refined | label margin "
-             "| search margin | IoU %, network / search / "
-             "refined root / template on the network's parts | rotation deg, network / search / refined root, each with its labels "
+    lines = ["| category | units | cell share | template labels | search poses | root refined (turned and shifted, "
+             "or shifted) | label margin | search margin | IoU %, network / search / "
+             "refined root / template on the network's parts / shifted root | rotation deg, network / search / "
+             "refined root / shifted root, each with its labels "
              "| rotation deg of the parts output, under the network's / the template's labels |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for category, t in _shipped_records("calibration_template"):
         iou = " / ".join(f"{100 * v:.1f}" for v in t.get("cross_validated_iou", []))
         rot = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_rotation_deg", []))
         by_labels = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_labels_rotation_deg", []))
-        flags = " | ".join("yes" if t.get(k) else "no" for k in ("use_labels", "use_poses", "use_root"))
+        flags = " | ".join("yes" if t.get(k) else "no" for k in ("use_labels", "use_poses"))
+        flags += " | " + ("no" if not t.get("use_root") else "turned" if t.get("root_turns", True) else "shifted")
         lines.append(f"| {category} | {t.get('units', 'metres')} | {t.get('cell_share', 0.0):g} | {flags} "
                      f"| {t.get('label_bias', 0.0):g} | {t.get('search_bias', 0.0):g} | {iou} | {rot} | {by_labels} |")
     return lines

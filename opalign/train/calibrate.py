@@ -29,7 +29,8 @@ from training scans with GT, what the paper's evaluation fixes:
   rotation error (by :data:`MIN_FRAME_GAIN_DEG`);
 - the part template of the articulation search (:mod:`opalign.train.template`): the training
   scans' GT parts at rest, and their hinges and state ranges. Predict takes the search's labels,
-  its child poses and joint states, and its refinement of the root part's pose, each only where
+  its child poses and joint states, and its refinement of the root part's pose (or of its
+  position only), each only where
   instance-grouped cross-validation on the training scans says it helps
   (:data:`MIN_TEMPLATE_IOU_GAIN`, :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`), and the margin by
   which a point must be nearer a moving part than the root to take its label
@@ -637,14 +638,24 @@ def _mean_rotation(labels: list, R: list, labels_gt, R_gt: np.ndarray, P: int) -
                           for lab, rot, gt, R_true in zip(labels, R, labels_gt, R_gt)]))
 
 
+def _searches(template: PartTemplate, cat: Category, R: np.ndarray, t: np.ndarray, obs: Observation,
+              searched=None) -> list:
+    """[the plain search, the search with the root refined, with the root only shifted] of the
+    observation from the root pose R (3, 3), t (3,) (:func:`fit_articulation`; ``searched``: the
+    plain search's result there, where made already)."""
+    plain = fit_articulation(template, cat, R, t, obs.sample, False, searched, obs.norm.scale)
+    template.search_setup(cat)  # built before the copies, which then share it
+    return [plain] + [fit_articulation(dataclasses.replace(template, root_turns=turns), cat, R, t, obs.sample, True,
+                                       plain, obs.norm.scale) for turns in (True, False)]
+
+
 def _fit_search_bias(cat: Category, observations, R_gt: np.ndarray, labels_gt, fold: np.ndarray, templates: dict,
                      chosen: list, rotation: np.ndarray) -> tuple[float, list]:
-    """(the search margin of :data:`SEARCH_BIASES`, each scan's (network parts, (search, search
-    with the root refined)) at it): the margin whose better search lowers the training scans'
-    mean part rotation error most, where it does so by :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`
-    over the plain search's (margin 0). chosen: each scan's (network parts, searches) at margin
-    0, searched with its fold's template from the frame the chosen correction gives; rotation
-    (2,) their mean errors."""
+    """(the search margin of :data:`SEARCH_BIASES`, each scan's (network parts, :func:`_searches`)
+    at it): the margin whose best search lowers the training scans' mean part rotation error
+    most, where it does so by :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` over the plain search's
+    (margin 0). chosen: each scan's (network parts, searches) at margin 0, searched with its
+    fold's template from the frame the chosen correction gives; rotation (3,) their mean errors."""
     P = cat.num_parts
     # A margin must beat the plain search by the gain, and any margin before it.
     best, threshold = (SEARCH_BIASES[0], chosen), float(np.min(rotation)) - MIN_TEMPLATE_ROTATION_GAIN_DEG
@@ -652,12 +663,9 @@ def _fit_search_bias(cat: Category, observations, R_gt: np.ndarray, labels_gt, f
         at_bias = {k: dataclasses.replace(template, search_bias=bias) for k, template in templates.items()}
         tried = []
         for i, ((R, t), _) in enumerate(chosen):
-            sample, template = observations[i].sample, at_bias[fold[i]]
-            scale = observations[i].norm.scale
-            plain = fit_articulation(template, cat, R[0], t[0], sample, scan_scale=scale)
-            tried.append(((R, t), (plain, fit_articulation(template, cat, R[0], t[0], sample, True, plain, scale))))
+            tried.append(((R, t), _searches(at_bias[fold[i]], cat, R[0], t[0], observations[i])))
         error = min(_mean_rotation([found[u].labels for _, found in tried], [found[u].R for _, found in tried],
-                                   labels_gt, R_gt, P) for u in (0, 1))
+                                   labels_gt, R_gt, P) for u in (0, 1, 2))
         if error <= threshold:
             best, threshold = (bias, tried), error
     return best
@@ -680,8 +688,9 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     scored with its best use of the search; the simplest within :data:`FRAME_TIE_DEG` of the
     best is kept where it beats none by :data:`MIN_FRAME_GAIN_DEG`. Under the chosen way, the
     search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
-    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement where it beats both the
-    network and the search alone, each at the search margin that serves it best
+    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement (the better of turning and
+    shifting the root, or shifting it only) where it beats both the network and the search
+    alone, each at the search margin that serves it best
     (:func:`_fit_search_bias`), and each output scored with its labels: those of the template
     posed at its parts, at their margin (:func:`_fit_label_bias`), where they raise the mean
     part IoU by :data:`MIN_TEMPLATE_IOU_GAIN`, or lose less than that and lower the rotation
@@ -719,9 +728,9 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     folds = np.unique(fold)
     classifiers = {box: {k: _turn_classifier(candidates[box], np.flatnonzero(fold != k)) for k in folds}
                    for box in boxes}
-    uses = 1 if templates is None else 3  # the network; the search; the search with the root refined
+    uses = 1 if templates is None else 4  # the network; the search; with the root refined; shifted
     iou, rotation = np.zeros((S, len(ways), uses)), np.zeros((S, len(ways), uses))
-    # Per scan, by pose: the network's parts and the searches (plain, root refined); each way's pose.
+    # Per scan, by pose: the network's parts and the searches (:func:`_searches`); each way's pose.
     searches, pose_of = [{} for _ in range(S)], [[None] * len(ways) for _ in range(S)]
     for i, obs in enumerate(observations):
         template = None if templates is None else templates[fold[i]]
@@ -735,9 +744,7 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
             if key not in scored:
                 R_w = R @ turn
                 searched = fits.get(turn.tobytes())
-                tried = [] if template is None else [
-                    fit_articulation(template, cat, R_w[0], t[0], obs.sample, refine, searched,
-                                     obs.norm.scale) for refine in (False, True)]
+                tried = [] if template is None else _searches(template, cat, R_w[0], t[0], obs, searched)
                 outputs = [(net_labels[i], R_w)] + [(f.labels, f.R) for f in tried]
                 scored[key] = np.array([_scored(*out, labels_gt[i], R_gt[i], P) for out in outputs]).T
                 searches[i][key] = (R_w, t), tried
@@ -761,11 +768,11 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     chosen = [searches[i][pose_of[i][w]] for i in range(S)]
     search_bias, chosen = _fit_search_bias(cat, observations, R_gt, labels_gt, fold, templates, chosen, rotation[1:])
     taus = [templates[k].search_setup(cat)[1] for k in fold]
-    # Each output's parts (the network's; the search's; with the root refined) and the template's
+    # Each output's parts (the network's; the search's; with the root refined; shifted) and the template's
     # distances to them, with which its labels would be made.
     outputs = [[(chosen[i][0][0], posed_sqdist(templates[fold[i]], cat, *chosen[i][0], observations[i].sample,
                                                observations[i].norm.scale))
-                for i in range(S)]] + [[(found[u].R, found[u].sqdist) for _, found in chosen] for u in (0, 1)]
+                for i in range(S)]] + [[(found[u].R, found[u].sqdist) for _, found in chosen] for u in (0, 1, 2)]
     # Each output with its labels, the network's or the template's (at their margin): the labels
     # pick the part correspondence the poses are scored under, and the template's, posed where
     # the parts are output, may agree with the poses where the network's do not.
@@ -780,13 +787,15 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
             and by_labels[1] <= by_labels[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG))
         labelled.append((take, bias, labels_iou, by_labels, by_labels[int(take)]))
     rotation = np.array([rot for *_, rot in labelled])
-    use_root = bool(rotation[2] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
+    root = 2 if rotation[2] <= rotation[3] else 3  # the root turned and shifted, or shifted only
+    use_root = bool(rotation[root] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
     use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
-    use_labels, bias, labels_iou, label_rotation, chosen_rotation = labelled[(2 if use_root else 1) if use_poses else 0]
+    use_labels, bias, labels_iou, label_rotation, chosen_rotation = labelled[(root if use_root else 1) if use_poses else 0]
     cal.template = dataclasses.replace(
-        cal.template, use_labels=use_labels, use_poses=use_poses, use_root=use_root, label_bias=bias,
+        cal.template, use_labels=use_labels, use_poses=use_poses, use_root=use_root,
+        root_turns=not use_root or root == 2, label_bias=bias,
         search_bias=search_bias if use_poses else 0.0,
-        cross_validated={"iou": [float(iou[0])] + [labelled[u][2] for u in (1, 2, 0)],
+        cross_validated={"iou": [float(iou[0])] + [labelled[u][2] for u in (1, 2, 0, 3)],
                          "rotation_deg": rotation.tolist(), "labels_rotation_deg": label_rotation,
                          "chosen": [labels_iou if use_labels else float(iou[0]), float(chosen_rotation)]})
 

@@ -95,8 +95,9 @@ class PartTemplate:
     cross-validation says it helps; without the child poses, the labels are those of the
     template posed at the parts predict outputs, :func:`posed_sqdist`). cross_validated: the
     calibration's figures behind those choices, {"iou": [network, search, search with the root
-    refined, template posed at the network's parts], "rotation_deg": [network, search, search
-    with the root refined, each with the labels it would take], "labels_rotation_deg": [the
+    refined, template posed at the network's parts, search with the root shifted],
+    "rotation_deg": [network, search, search with the root refined, with the root shifted, each
+    with the labels it would take], "labels_rotation_deg": [the
     parts output under the network's labels, under the template's], "chosen": [IoU, rotation of
     what predict outputs], "trials": [each template build's IoU points less rotation degrees,
     the calibration's ways of building it in order], "second_mode_trials": [the same score with
@@ -110,6 +111,10 @@ class PartTemplate:
     normalisation scale (the network's, :class:`opalign.data.normalise.Normalisation`), so that
     instances of different sizes pool into one sharper template (:meth:`unit`). cell_share: the
     share of :func:`build_template` its parts were kept at (a record; 0 keeps every cell).
+    root_turns: whether the root refinement turns the root part as well as shifting it, or only
+    shifts it: a thin moving part (a basket's handle, a door) is searched about hinges placed by
+    the root's translation, which the network's calibrated parts leave centimetres off where
+    their rotation is already within a few degrees.
     """
 
     parts: list
@@ -124,6 +129,7 @@ class PartTemplate:
     search_bias: float = 0.0
     units: str = "metres"
     cell_share: float = 0.0
+    root_turns: bool = True
     _setup: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -158,7 +164,7 @@ class PartTemplate:
                 "use_root": bool(self.use_root),
                 "cross_validated": self.cross_validated, "label_bias": float(self.label_bias),
                 "search_bias": float(self.search_bias), "units": self.units,
-                "cell_share": float(self.cell_share)}
+                "cell_share": float(self.cell_share), "root_turns": bool(self.root_turns)}
 
     @classmethod
     def from_dict(cls, obj: dict, category: Category) -> "PartTemplate":
@@ -180,6 +186,8 @@ class PartTemplate:
             # Templates calibrated before the other units existed are metric.
             units = str(obj.get("units", "metres"))
             share = float(obj.get("cell_share", 0.0))
+            # Templates calibrated before the shift-only refinement existed turned the root too.
+            turns = bool(obj.get("root_turns", True))
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a part template ({err})") from None
         arrays = parts + axes + pivots + states
@@ -191,7 +199,7 @@ class PartTemplate:
                 or not all(np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6) for a in axes)):
             raise BadInputError(f"the part template does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
-        return cls(parts, axes, pivots, states, *flags, figures, *biases, units, share)
+        return cls(parts, axes, pivots, states, *flags, figures, *biases, units, share, turns)
 
 
 def _thin(chunks: list, cell: float, n: int, rng: np.random.Generator, share: float) -> np.ndarray:
@@ -427,7 +435,7 @@ def _refine_root(template: PartTemplate, category: Category, R_root: np.ndarray,
     """The root pose after ROOT_STEPS weighted ICP steps, the parts held at their found motions
     M_R, M_t: each observed point (of the search's even subset) pairs with the nearest point of
     the part nearest to it, and those nearest to the root pull, weighted by
-    exp(-d^2 / (ROOT_WIDTH tau)^2)."""
+    exp(-d^2 / (ROOT_WIDTH tau)^2); the rotation held too unless ``template.root_turns``."""
     grids, tau, _ = template.search_setup(category)
     x = np.asarray(points, dtype=np.float64)
     x = x[_search_rows(len(x))]
@@ -445,7 +453,11 @@ def _refine_root(template: PartTemplate, category: Category, R_root: np.ndarray,
         w = np.exp(-np.min(sqd, axis=0).astype(np.float64) / (ROOT_WIDTH * tau) ** 2) * (nearest == 0)
         if w.sum() <= 0:
             break
-        R_root, t_root = _rigid_fit(x, y, w)
+        if template.root_turns:
+            R_root, t_root = _rigid_fit(x, y, w)
+        else:
+            # The translation minimising sum w_i |R y_i + t - x_i|^2 at the held rotation.
+            t_root = (w / w.sum()) @ (x - y @ R_root.T)
     return R_root, t_root
 
 

@@ -288,7 +288,7 @@ def test_the_search_takes_over_where_the_part_level_sees_no_lid(laptop_train_30,
     assert cal.template is not None and cal.template.use_labels and cal.template.use_poses
     iou, rotation = cal.template.cross_validated["iou"], cal.template.cross_validated["rotation_deg"]
     assert iou[1] > iou[0] + 0.2 and rotation[1] < rotation[0] - 10
-    assert cal.template.label_bias in LABEL_BIASES and len(iou) == 4
+    assert cal.template.label_bias in LABEL_BIASES and len(iou) == 5 and len(rotation) == 4
     assert cal.template.search_bias in SEARCH_BIASES
     assert len(cal.template.cross_validated["labels_rotation_deg"]) == 2
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).template is None

@@ -214,6 +214,26 @@ def test_root_refinement_brings_a_turned_root_back(turn_deg):
     assert fit_articulation(WASHER, cat, R_off, t_off, x, searched=plain) is plain
 
 
+@settings(max_examples=10, deadline=None)
+@given(shift=st.tuples(*[st.floats(-0.03, 0.03)] * 3), seed=st.integers(0, 1000))
+def test_a_shift_only_refinement_brings_a_shifted_root_back_and_keeps_its_rotation(shift, seed):
+    rng = np.random.default_rng(seed)
+    cat = get_category("washer")
+    door = _rotate(WASHER_DOOR, Y, HINGES["left"], -0.8)
+    R, t = Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
+    x, _ = _observe([WASHER_BODY, door], R, t, rng)
+    shifting = dataclasses.replace(WASHER, root_turns=False)
+    t_off = t + np.asarray(shift)
+    found = fit_articulation(shifting, cat, R, t_off, x, refine_root=True)
+    np.testing.assert_allclose(found.R[0], R, atol=1e-12)
+    # The body's surface pulls the root onto it: within the points' noise and the template's
+    # sampling of a millimetre or two, whatever the shift was.
+    assert np.linalg.norm(found.t[0] - t) < max(0.005, 0.5 * np.linalg.norm(shift))
+    back = PartTemplate.from_dict(shifting.to_dict(), cat)
+    assert back.root_turns is False
+    assert PartTemplate.from_dict({k: v for k, v in shifting.to_dict().items() if k != "root_turns"}, cat).root_turns
+
+
 def _labels_by_loop(sqdist, tau, bias):
     """The obvious reference of part_labels: per point, the first part of least biased cost."""
     labels = []
