@@ -71,7 +71,7 @@ class TrainConfig:
                      with GT); by default all of the generated ones: the turn classifier and
                      the template fit better on more (the safe's 200 test scans 27.9 -> 25.2
                      degrees, the drawer's 9.3 -> 8.7, calibrated on 500 rather than 200), at
-                     about 1.2 s per scan.
+                     0.4 to 1.6 s per scan on one core.
     net / loss:      overrides of :class:`opalign.nn.NetConfig` and
                      :class:`opalign.train.LossConfig` fields (plain JSON values); by default
                      the recipe's (:data:`RECIPE_NET`, :data:`RECIPE_LOSS`); ``{}`` trains with
