@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import ShapeError
+from opalign.eval.metrics import rotation_error_deg
 from opalign.train.boxframe import FLATNESS_MAX, TURNS, align_to_faces, surface_normals
 
 
@@ -77,10 +78,6 @@ def _door(n, seed, size=(0.6, 0.4, 0.5), swing_deg=30.0):
     return local @ swing.T + np.array([-half[0], 0.0, half[2]])
 
 
-def _angle_deg(A, B):
-    return np.degrees(Rotation.from_matrix(A.T @ B).magnitude())
-
-
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.floats(0.0, 35.0))
 def test_a_frame_off_by_up_to_35_degrees_lands_on_the_box(seed, off_deg):
@@ -91,7 +88,7 @@ def test_a_frame_off_by_up_to_35_degrees_lands_on_the_box(seed, off_deg):
     found = align_to_faces(start, *surface_normals(points))
     # The faces' edges blur the normals near them; the turn about the up axis is read off a
     # grid of a quarter degree.
-    assert _angle_deg(found, R_true) < 1.5
+    assert rotation_error_deg(found, R_true) < 1.5
 
 
 @settings(max_examples=25, deadline=None)
@@ -104,7 +101,7 @@ def test_a_door_swung_open_does_not_pull_the_frame(seed, swing_deg):
     points = np.r_[_box_faces(800, seed, faces=(0, 1)), _door(200, seed, swing_deg=swing_deg)] @ R_true.T
     tilt = Rotation.from_rotvec(np.radians(10.0) * np.array([1.0, 0.0, 1.0]) / np.sqrt(2)).as_matrix()
     found = align_to_faces(R_true @ tilt, *surface_normals(points))
-    assert _angle_deg(found, R_true) < 1.5
+    assert rotation_error_deg(found, R_true) < 1.5
 
 
 @settings(max_examples=15, deadline=None)
@@ -123,7 +120,7 @@ def test_the_frame_turns_with_the_points(seed):
     # A turned start lands on the same frame turned alike; another of the box's axes is then the
     # start's up, so the normals blurred at the faces' edges weigh a little otherwise.
     for turn in TURNS[1:]:
-        assert _angle_deg(align_to_faces(start @ turn, normals, flatness), found @ turn) < 1.5
+        assert rotation_error_deg(align_to_faces(start @ turn, normals, flatness), found @ turn) < 1.5
 
 
 def test_one_face_leaves_the_turn_about_its_normal_where_it_was():
@@ -135,7 +132,7 @@ def test_one_face_leaves_the_turn_about_its_normal_where_it_was():
     snapped = align_to_faces(start, *surface_normals(points))
     # The tilt is taken out, the turn about the normal stays.
     np.testing.assert_allclose(snapped[:, 2], R_true[:, 2], atol=6e-3)  # 0.3 degrees: the start pulls
-    assert _angle_deg(snapped, R_true @ turn) < 0.5
+    assert rotation_error_deg(snapped, R_true @ turn) < 0.5
 
 
 def test_no_flat_point_or_no_face_near_an_axis_leaves_the_frame():
