@@ -199,7 +199,9 @@ def frames_table() -> list[str]:
         figures = f["cross_validated_rotation_deg"]
         weight = f["view_prior_template_weight"]
         prior = "no" if weight is None else ("nearest view" if weight == 0 else f"{weight:g}")
-        prior = "classifier" if f.get("view_prior_classifier") else prior
+        # Older records say True for the linear classifier.
+        kind = f.get("view_prior_classifier")
+        prior = prior if not kind else "hidden-layer classifier" if kind == "hidden" else "linear classifier"
         views, faces, classified = (_best(figures, lambda k: k.startswith("views") and not k.endswith("classifier")),
                                     _best(figures, lambda k: k.startswith("faces, views") and not k.endswith("classifier")),
                                     _best(figures, lambda k: k.endswith("classifier")))

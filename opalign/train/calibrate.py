@@ -71,11 +71,12 @@ from ..errors import BadInputError
 from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
 from ..eval.metrics import best_permutation, direction_error_deg, matched_part_ious, rotation_error_deg
 from ..methods.base import JointEstimate, PartPose
-from .modes import FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier, grouped_folds, part_geometry
+from .modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier, fit_hidden_classifier,
+                    grouped_folds, part_geometry)
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
                        posed_sqdist)
 from .boxframe import align_to_faces, surface_normals
-from .turns import turn_features
+from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
 from .views import TEMPLATE_WEIGHTS, ViewPrior, nearest_view_deg, views_from_list
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
@@ -593,19 +594,27 @@ def _scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.n
     return float(ious.mean()), float(rotation_error_deg(R[list(perm)], R_gt).mean())
 
 
-def _way_name(box: bool, weight: float | None, classify: bool = False) -> str:
+#: The turn classifiers the calibration tries (:func:`_turn_classifier`), simple to elaborate.
+CLASSIFIERS = ("linear", "hidden")
+
+
+def _way_name(box: bool, weight: float | None, classifier: str | None = None) -> str:
     """A way of correcting the object frame, for the record: "network", "faces", "views",
-    "faces, views", "views, template 200", "faces, views, classifier"..."""
+    "faces, views", "views, template 200", "faces, views, classifier", "faces, views, hidden
+    classifier"..."""
     words = (["faces"] if box else []) + ([] if weight is None else ["views"])
     words += [f"template {weight:g}"] if weight else []
-    words += ["classifier"] if classify else []
+    words += [] if classifier is None else ["classifier" if classifier == "linear" else f"{classifier} classifier"]
     return ", ".join(words) or "network"
 
 
-def _turn_classifier(candidates: list, rows: np.ndarray) -> ModeClassifier | None:
-    """The turn classifier fitted on the candidates of the scans ``rows``; each of ``candidates``
-    is a scan's (features (T, TURN_FEATURES), index of its right turn or -1), or None (one
-    candidate). None where the scans have no right and wrong candidates both."""
+def _turn_classifier(candidates: list, rows: np.ndarray, kind: str = "linear") -> ModeClassifier | None:
+    """The turn classifier of ``kind`` (:data:`CLASSIFIERS`: a logistic regression on the
+    features, or over :data:`opalign.train.turns.TURN_HIDDEN` hidden units, which tells more
+    where the calibration scans are many, and overfits where they are few) fitted on the
+    candidates of the scans ``rows``; each of ``candidates`` is a scan's (features
+    (T, TURN_FEATURES), index of its right turn or -1), or None (one candidate). None where the
+    scans have no right and wrong candidates both."""
     X, y = [], []
     for i in rows:
         if candidates[i] is not None and candidates[i][1] >= 0:
@@ -614,7 +623,9 @@ def _turn_classifier(candidates: list, rows: np.ndarray) -> ModeClassifier | Non
             y.append(np.arange(len(features)) == right)
     if not X or np.concatenate(y).all() or not np.concatenate(y).any():
         return None
-    return fit_classifier(np.concatenate(X), np.concatenate(y))
+    if kind == "linear":
+        return fit_classifier(np.concatenate(X), np.concatenate(y))
+    return fit_hidden_classifier(np.concatenate(X), np.concatenate(y), TURN_HIDDEN, TURN_PENALTY)
 
 
 def _fit_label_bias(sqdists: list, taus: Sequence[float], labels_gt, fold: np.ndarray, P: int
@@ -684,7 +695,8 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     The choices are made together, since the search moves the parts that a frame correction
     leaves wrong: each way of correcting the frame (none; the box frame or not, times no view
     prior, the nearest view, the views and the template's fit at each of
-    :data:`TEMPLATE_WEIGHTS`, or the turn classifier, fitted on the other folds' candidates) is
+    :data:`TEMPLATE_WEIGHTS`, or a turn classifier of each of :data:`CLASSIFIERS`, fitted on the
+    other folds' candidates) is
     scored with its best use of the search; the simplest within :data:`FRAME_TIE_DEG` of the
     best is kept where it beats none by :data:`MIN_FRAME_GAIN_DEG`. Under the chosen way, the
     search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
@@ -699,11 +711,11 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     """
     S, P = len(observations), cat.num_parts
     weights = [None] + ([0.0, *TEMPLATE_WEIGHTS] if templates is not None else [0.0])
-    # (box frame, template weight or None: no view prior, turn classifier), simple to elaborate.
-    ways = [(False, None, False)]
+    # (box frame, template weight or None: no view prior, turn classifier or None), simple to elaborate.
+    ways = [(False, None, None)]
     if frames:
-        ways += [(box, w, False) for box in (False, True) for w in weights][1:]
-        ways += [(box, 0.0, True) for box in (False, True)] if templates is not None else []
+        ways += [(box, w, None) for box in (False, True) for w in weights][1:]
+        ways += [(box, 0.0, kind) for kind in CLASSIFIERS for box in (False, True)] if templates is not None else []
     boxes = sorted({way[0] for way in ways})
     # What predict would do under each way, each piece computed once per scan: the snapped frame
     # per box setting, its candidate turns, their costs and features, the search per distinct pose.
@@ -726,8 +738,8 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
                 candidates[box][i] = features, int(np.argmin(errors)) if errors.min() < RIGHT_TURN_DEG else -1
             snapped[i][box] = R, t, turns, scores, costs, features, fits
     folds = np.unique(fold)
-    classifiers = {box: {k: _turn_classifier(candidates[box], np.flatnonzero(fold != k)) for k in folds}
-                   for box in boxes}
+    classifiers = {(box, kind): {k: _turn_classifier(candidates[box], np.flatnonzero(fold != k), kind) for k in folds}
+                   for box, _, kind in ways if kind is not None}
     uses = 1 if templates is None else 4  # the network; the search; with the root refined; shifted
     iou, rotation = np.zeros((S, len(ways), uses)), np.zeros((S, len(ways), uses))
     # Per scan, by pose: the network's parts and the searches (:func:`_searches`); each way's pose.
@@ -736,9 +748,9 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
         template = None if templates is None else templates[fold[i]]
         views = R_gt[fold != fold[i], 0]
         scored = {}
-        for w, (box, weight, classify) in enumerate(ways):
+        for w, (box, weight, kind) in enumerate(ways):
             R, t, turns, scores, costs, features, fits = snapped[i][box]
-            prior = ViewPrior(views, weight or 0.0, classifiers[box][fold[i]] if classify else None)
+            prior = ViewPrior(views, weight or 0.0, None if kind is None else classifiers[box, kind][fold[i]])
             turn = np.eye(3) if weight is None else prior.choose(turns, scores, costs, features)
             key = (box, turn.tobytes())
             if key not in scored:
@@ -756,11 +768,11 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     w = int(np.flatnonzero(best <= best.min() + FRAME_TIE_DEG)[0])
     if best[w] > best[0] - MIN_FRAME_GAIN_DEG:
         w = 0
-    box, weight, classify = ways[w]
+    box, weight, kind = ways[w]
     cal.box_frame = box
     cal.frames_cross_validated = {_way_name(*way): float(v) for way, v in zip(ways, best)}
     if weight is not None:
-        classifier = _turn_classifier(candidates[box], np.arange(S)) if classify else None
+        classifier = None if kind is None else _turn_classifier(candidates[box], np.arange(S), kind)
         cal.view_prior = ViewPrior(R_gt[:, 0].copy(), weight, classifier)
     if templates is None:
         return
@@ -971,5 +983,5 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     return calibration
 
 
-__all__ = ["FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "MIN_SECOND_MODE_GAIN_DEG", "MIN_FRAME_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
+__all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "MIN_SECOND_MODE_GAIN_DEG", "MIN_FRAME_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
            "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts", "observe", "posed_parts"]

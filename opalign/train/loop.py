@@ -388,7 +388,8 @@ def second_mode_record(calibration) -> dict | None:
 
 def frames_record(calibration) -> dict | None:
     """The calibration's object frame corrections for a model's record: the box frame, the view
-    prior's template weight (None: no view prior), whether its turn classifier chooses, and the
+    prior's template weight (None: no view prior), which turn classifier chooses ("linear",
+    "hidden"; None: none), and the
     cross-validated mean part rotation error (degrees) of each way tried; None where none was
     tried."""
     figures = None if calibration is None else calibration.frames_cross_validated
@@ -397,7 +398,8 @@ def frames_record(calibration) -> dict | None:
     prior = calibration.view_prior
     return {"box_frame": bool(calibration.box_frame),
             "view_prior_template_weight": None if prior is None else float(prior.template_weight),
-            "view_prior_classifier": prior is not None and prior.classifier is not None,
+            "view_prior_classifier": None if prior is None or prior.classifier is None else (
+                "linear" if prior.classifier.hidden is None else "hidden"),
             "cross_validated_rotation_deg": {k: round(v, 2) for k, v in figures.items()}}
 
 

@@ -28,8 +28,8 @@ import numpy as np
 
 from ..errors import BadInputError, ShapeError
 
-__all__ = ["FEATURES_PER_PART", "ModeClassifier", "cross_validated_modes", "fit_classifier", "grouped_folds",
-           "part_geometry"]
+__all__ = ["FEATURES_PER_PART", "ModeClassifier", "cross_validated_modes", "fit_classifier", "fit_hidden_classifier",
+           "grouped_folds", "part_geometry"]
 
 #: Per part: the 5 % and 95 % quantiles and the mean of each canonical coordinate, and its share of points.
 FEATURES_PER_PART = 10
@@ -70,51 +70,66 @@ def part_geometry(points: np.ndarray, labels: np.ndarray, R: np.ndarray, t: np.n
 
 @dataclass
 class ModeClassifier:
-    """A logistic regression on standardised features: P(yes) = sigmoid(w . (f - mean) / scale + b);
-    here, yes is the second mode; in the view prior's turn classifier (:mod:`opalign.train.turns`),
-    the right turn.
+    """A logistic regression on standardised features, x = (f - mean) / scale, read directly or
+    through one hidden layer of rectified units: P(yes) = sigmoid(w . h + b), h = x, or
+    h = max(0, x W + c) where ``hidden`` holds W and c. Here, yes is the second mode; in the view
+    prior's turn classifier (:mod:`opalign.train.turns`), the right turn.
 
-    mean, scale, weights (F,) float64 (scale > 0); bias float.
+    mean, scale (F,) float64 (scale > 0); weights (F,) float64, or (H,) with a hidden layer;
+    bias float; hidden: (W (F, H), c (H,)) float64, or None (the regression reads x).
     """
 
     mean: np.ndarray
     scale: np.ndarray
     weights: np.ndarray
     bias: float
+    hidden: tuple[np.ndarray, np.ndarray] | None = None
 
     def probability(self, features: np.ndarray) -> np.ndarray:
         """(...,) float64 probability of yes for features (..., F)."""
         f = np.asarray(features, dtype=np.float64)
         if f.shape[-1:] != self.mean.shape:
             raise ShapeError("features", f"(..., {self.mean.shape[0]})", f.shape)
-        z = ((f - self.mean) / self.scale) @ self.weights + self.bias
+        h = (f - self.mean) / self.scale
+        if self.hidden is not None:
+            h = np.maximum(h @ self.hidden[0] + self.hidden[1], 0.0)
+        z = h @ self.weights + self.bias
         return 0.5 * (1.0 + np.tanh(0.5 * z))  # the logistic function, without overflow
 
     def to_dict(self) -> dict:
-        return {"mean": self.mean.tolist(), "scale": self.scale.tolist(), "weights": self.weights.tolist(),
-                "bias": float(self.bias)}
+        obj = {"mean": self.mean.tolist(), "scale": self.scale.tolist(), "weights": self.weights.tolist(),
+               "bias": float(self.bias)}
+        if self.hidden is not None:
+            obj["hidden_weights"], obj["hidden_bias"] = self.hidden[0].tolist(), self.hidden[1].tolist()
+        return obj
 
     @classmethod
     def from_dict(cls, obj: dict, num_features: int) -> "ModeClassifier":
-        """Inverse of :meth:`to_dict`; BadInputError unless it has ``num_features`` finite features."""
+        """Inverse of :meth:`to_dict` (a record without a hidden layer reads x directly);
+        BadInputError unless it has ``num_features`` finite features."""
         try:
             arrays = [np.asarray(obj[k], dtype=np.float64) for k in ("mean", "scale", "weights")]
             bias = float(obj["bias"])
+            hidden = None if "hidden_weights" not in obj else (
+                np.asarray(obj["hidden_weights"], dtype=np.float64), np.asarray(obj["hidden_bias"], dtype=np.float64))
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a mode classifier ({err})") from None
-        if (any(a.shape != (num_features,) for a in arrays) or not all(np.all(np.isfinite(a)) for a in arrays)
-                or not np.all(arrays[1] > 0) or not np.isfinite(bias)):
+        F = num_features
+        # The weights' length: F without a hidden layer, else the hidden units'.
+        H = len(arrays[2]) if hidden is not None and arrays[2].ndim == 1 else F
+        shapes = [(F,), (F,), (H,)] + ([] if hidden is None else [(F, H), (H,)])
+        given = arrays + ([] if hidden is None else list(hidden))
+        if (H < 1 or any(a.shape != shape for a, shape in zip(given, shapes))
+                or not all(np.all(np.isfinite(a)) for a in given) or not np.all(arrays[1] > 0)
+                or not np.isfinite(bias)):
             raise BadInputError(f"the mode classifier does not have {num_features} finite features")
-        return cls(*arrays, bias)
+        return cls(*arrays, bias, hidden)
 
 
-def fit_classifier(features: np.ndarray, second: np.ndarray, strength: float = 1.0) -> ModeClassifier:
-    """The L2-regularised logistic regression (inverse strength ``strength``) of ``second`` (S,)
-    bool on ``features`` (S, F), standardised per feature; both classes must occur."""
-    from sklearn.linear_model import LogisticRegression
-
+def _standardised(features: np.ndarray, yes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(X (S, F), y (S,) bool, mean (F,), scale (F,)) checked; both classes must occur."""
     X = np.asarray(features, dtype=np.float64)
-    y = np.asarray(second, dtype=bool)
+    y = np.asarray(yes, dtype=bool)
     if X.ndim != 2 or y.shape != (X.shape[0],):
         raise ShapeError("features, second", "(S, F), (S,)", (X.shape, y.shape))
     if y.all() or not y.any():
@@ -122,8 +137,32 @@ def fit_classifier(features: np.ndarray, second: np.ndarray, strength: float = 1
     mean = X.mean(axis=0)
     # A constant feature (a part never seen) carries nothing; scale 1 keeps it harmless.
     scale = np.where(X.std(axis=0) > 1e-9, X.std(axis=0), 1.0)
+    return X, y, mean, scale
+
+
+def fit_classifier(features: np.ndarray, second: np.ndarray, strength: float = 1.0) -> ModeClassifier:
+    """The L2-regularised logistic regression (inverse strength ``strength``) of ``second`` (S,)
+    bool on ``features`` (S, F), standardised per feature; both classes must occur."""
+    from sklearn.linear_model import LogisticRegression
+
+    X, y, mean, scale = _standardised(features, second)
     model = LogisticRegression(C=strength, max_iter=5000).fit((X - mean) / scale, y)
     return ModeClassifier(mean, scale, model.coef_[0].astype(np.float64), float(model.intercept_[0]))
+
+
+def fit_hidden_classifier(features: np.ndarray, yes: np.ndarray, hidden: int, penalty: float, seed: int = 0
+                          ) -> ModeClassifier:
+    """The classifier of ``yes`` (S,) bool on ``features`` (S, F), standardised per feature,
+    through ``hidden`` rectified units, fitted with L2 penalty ``penalty`` on the weights
+    (scikit-learn's MLPClassifier, Adam, seeded: the same data give the same classifier); both
+    classes must occur."""
+    from sklearn.neural_network import MLPClassifier
+
+    X, y, mean, scale = _standardised(features, yes)
+    model = MLPClassifier((hidden,), alpha=penalty, max_iter=2000, random_state=seed).fit((X - mean) / scale, y)
+    (W, w), (c, b) = model.coefs_, model.intercepts_
+    return ModeClassifier(mean, scale, w[:, 0].astype(np.float64), float(b[0]),
+                          (W.astype(np.float64), c.astype(np.float64)))
 
 
 def grouped_folds(num_scans: int, groups: np.ndarray | None = None, folds: int = 5, seed: int = 0

@@ -337,9 +337,10 @@ def test_the_view_prior_turns_back_frames_no_camera_could_have_seen(laptop_train
     # template's fit among the plausible turns tells them.
     assert figures["network"] > 40 and figures["views"] > 10 and cal.view_prior.template_weight > 0
     assert figures[f"views, template {cal.view_prior.template_weight:g}"] < 1e-3
-    # The turn classifier is tried too, with and without the faces; being the most elaborate
-    # way, it is not kept where a simpler one is as good.
-    assert {"views, classifier", "faces, views, classifier"} <= set(figures) and cal.view_prior.classifier is None
+    # The turn classifiers are tried too, with and without the faces; being the most elaborate
+    # ways, they are not kept where a simpler one is as good.
+    assert {"views, classifier", "faces, views, classifier", "views, hidden classifier",
+            "faces, views, hidden classifier"} <= set(figures) and cal.view_prior.classifier is None
     # Exact frames lose by being snapped onto faces from 128 points' normals.
     assert not cal.box_frame and figures["faces, views"] > 1e-3
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False, frames=False,
@@ -358,7 +359,8 @@ def test_an_exact_frame_keeps_no_view_prior(laptop_train_30):
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).view_prior is None
 
 
-def test_the_turn_classifier_learns_the_right_candidates_of_the_scans_it_is_given():
+@pytest.mark.parametrize("kind, num_scans", [("linear", 40), ("hidden", 300)])
+def test_the_turn_classifier_learns_the_right_candidates_of_the_scans_it_is_given(kind, num_scans):
     rng = np.random.default_rng(3)
 
     def scan(right, count):
@@ -367,16 +369,17 @@ def test_the_turn_classifier_learns_the_right_candidates_of_the_scans_it_is_give
         features[right, 0] += 2.0
         return features, right
 
-    candidates = [scan(int(rng.integers(0, 3)), 3) for _ in range(40)]
+    candidates = [scan(int(rng.integers(0, 3)), 3) for _ in range(num_scans)]
     candidates[5] = None  # one candidate only: nothing to learn from
     candidates[6] = (candidates[6][0], -1)  # no candidate near its GT: left out
-    classifier = _turn_classifier(candidates, np.arange(40))
+    classifier = _turn_classifier(candidates, np.arange(num_scans), kind)
+    assert (classifier.hidden is None) == (kind == "linear")
     held_out = [scan(int(rng.integers(0, 3)), 3) for _ in range(30)]
     picked = [int(np.argmax(classifier.probability(f))) == right for f, right in held_out]
     assert np.mean(picked) >= 0.9
     # Scans whose candidates are all right (or all left out) teach nothing.
-    assert _turn_classifier(candidates, np.array([5, 6])) is None
-    assert _turn_classifier([(np.zeros((1, TURN_FEATURES)), 0)], np.array([0])) is None
+    assert _turn_classifier(candidates, np.array([5, 6]), kind) is None
+    assert _turn_classifier([(np.zeros((1, TURN_FEATURES)), 0)], np.array([0]), kind) is None
 
 
 def test_the_label_margin_is_the_one_the_scans_were_labelled_by():

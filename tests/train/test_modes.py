@@ -1,4 +1,4 @@
-"""The second frame mode's pieces: part geometry, the logistic classifier, the cross-validation."""
+"""The second frame mode's pieces: part geometry, the classifiers, the cross-validation."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
 from opalign.train.modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier,
-                                 part_geometry)
+                                 fit_hidden_classifier, part_geometry)
 
 
 def test_part_geometry_reads_each_parts_canonical_coordinates():
@@ -78,6 +78,50 @@ def test_classifier_round_trips_and_refuses_bad_objects():
         ModeClassifier.from_dict(bad, 3)
     with pytest.raises(BadInputError, match="both modes"):
         fit_classifier(X, np.ones(20, dtype=bool))
+
+
+def test_the_hidden_layer_classifier_computes_what_scikit_learn_fitted():
+    from sklearn.neural_network import MLPClassifier
+
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(120, 4)) * [1.0, 10.0, 0.1, 1.0] + [0.0, 5.0, -2.0, 0.0]
+    y = X[:, 0] * (X[:, 1] - 5.0) > 0
+    clf = fit_hidden_classifier(X, y, hidden=8, penalty=0.1, seed=3)
+    Z = (X - X.mean(axis=0)) / X.std(axis=0)
+    reference = MLPClassifier((8,), alpha=0.1, max_iter=2000, random_state=3).fit(Z, y)
+    np.testing.assert_allclose(clf.probability(X), reference.predict_proba(Z)[:, 1], atol=1e-10)
+    assert clf.hidden[0].shape == (4, 8) and clf.weights.shape == (8,)
+    # Seeded: the same data give the same classifier.
+    np.testing.assert_array_equal(fit_hidden_classifier(X, y, 8, 0.1, seed=3).probability(X), clf.probability(X))
+
+
+def test_the_hidden_layer_tells_what_no_single_direction_does():
+    # The sign of a product: a line through the features separates it no better than chance.
+    rng = np.random.default_rng(6)
+    X = rng.uniform(-1, 1, size=(400, 2))
+    y = X[:, 0] * X[:, 1] > 0
+    held = rng.uniform(-1, 1, size=(400, 2))
+    truth = held[:, 0] * held[:, 1] > 0
+    linear = np.mean((fit_classifier(X, y).probability(held) > 0.5) == truth)
+    hidden = np.mean((fit_hidden_classifier(X, y, 16, 0.01).probability(held) > 0.5) == truth)
+    assert linear < 0.7 and hidden > 0.9
+
+
+def test_a_hidden_layer_round_trips_and_its_shapes_are_checked():
+    rng = np.random.default_rng(7)
+    X = rng.normal(size=(40, 3))
+    clf = fit_hidden_classifier(X, X[:, 0] * X[:, 1] > 0, hidden=5, penalty=0.1)
+    obj = clf.to_dict()
+    back = ModeClassifier.from_dict(obj, 3)
+    np.testing.assert_array_equal(back.probability(X), clf.probability(X))
+    for key, value in (("hidden_weights", np.zeros((3, 4)).tolist()), ("hidden_bias", [0.0] * 4),
+                       ("weights", [0.0] * 3), ("hidden_bias", [0.0, np.nan, 0.0, 0.0, 0.0])):
+        with pytest.raises(BadInputError, match="3 finite features"):
+            ModeClassifier.from_dict(obj | {key: value}, 3)
+    with pytest.raises(BadInputError, match="not a mode classifier"):
+        ModeClassifier.from_dict({k: v for k, v in obj.items() if k != "hidden_bias"}, 3)
+    with pytest.raises(BadInputError, match="both modes"):
+        fit_hidden_classifier(X, np.zeros(40, dtype=bool), 5, 0.1)
 
 
 def test_a_constant_feature_does_not_break_the_fit():

@@ -9,8 +9,8 @@ from scipy.spatial.transform import Rotation
 
 from opalign.errors import ShapeError
 from opalign.train.boxframe import FLATNESS_MAX, normal_rows, surface_normals
-from opalign.train.modes import fit_classifier
-from opalign.train.turns import FACE_COS, HISTOGRAM_BINS, TURN_FEATURES, turn_features
+from opalign.train.modes import fit_hidden_classifier
+from opalign.train.turns import FACE_COS, HISTOGRAM_BINS, TURN_FEATURES, TURN_HIDDEN, TURN_PENALTY, turn_features
 
 QUARTER = Rotation.from_rotvec([0.0, np.pi / 2, 0.0]).as_matrix()  # about the canonical up (+y)
 
@@ -93,7 +93,7 @@ def test_features_refuse_shapes():
         turn_features(points, normals, flatness[:-1], np.eye(3), np.zeros(3), 0.0, 0.0)
 
 
-def test_a_logistic_regression_on_the_features_tells_the_front_from_the_side():
+def test_the_turn_classifier_on_the_features_tells_the_front_from_the_side():
     # Each cabinet's pose, and that pose turned a quarter about the up axis: the front (drawer
     # standing out) then lies where the side should. Neither the view nor a cost tells them.
     def candidates(seed):
@@ -104,6 +104,7 @@ def test_a_logistic_regression_on_the_features_tells_the_front_from_the_side():
         return np.stack([turn_features(x, normals, flatness, R @ G, t, 10.0, 0.05) for G in (np.eye(3), QUARTER)])
 
     train = [candidates(seed) for seed in range(30)]
-    classifier = fit_classifier(np.concatenate(train), np.tile([True, False], len(train)))
+    classifier = fit_hidden_classifier(np.concatenate(train), np.tile([True, False], len(train)), TURN_HIDDEN,
+                                       TURN_PENALTY)
     picked = [int(np.argmax(classifier.probability(candidates(seed)))) for seed in range(100, 140)]
     assert np.mean(np.array(picked) == 0) >= 0.95
