@@ -202,6 +202,7 @@ def frames_table() -> list[str]:
         # Older records say True for the linear classifier.
         kind = f.get("view_prior_classifier")
         prior = prior if not kind else "hidden-layer classifier" if kind == "hidden" else "linear classifier"
+        prior += ", two side directions" if f.get("view_prior_sides") == 2 else ""
         views, faces, classified = (_best(figures, lambda k: k.startswith("views") and not k.endswith("classifier")),
                                     _best(figures, lambda k: k.startswith("faces, views") and not k.endswith("classifier")),
                                     _best(figures, lambda k: k.endswith("classifier")))

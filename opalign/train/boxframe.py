@@ -15,6 +15,11 @@ saying where to start and which of the 24 turns to return:
   turn, gather where the box's side faces point, and the densest direction
   (:data:`YAW_WIDTH_DEG`) sets the other two axes.
 
+Where a part's face is seen larger than the box's (a safe's door wide open), the densest
+direction is the part's. :func:`face_frames` offers the frame of the next densest direction
+too, and the view prior's turn classifier may choose among both frames' turns
+(:mod:`opalign.train.views`).
+
 A part moving about the vertical (a safe's or a washer's door) leaves the up axis alone and
 shows its faces at its own angle about it; where the box's faces are most of what is seen, the
 densest direction is the box's. The earlier way, pairing each normal with the frame axis
@@ -37,8 +42,8 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ShapeError
 
-__all__ = ["FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "TURNS", "UP_CONES_DEG", "YAW_WIDTH_DEG",
-           "align_to_faces", "normal_rows", "surface_normals"]
+__all__ = ["FLATNESS_MAX", "NORMAL_NEIGHBOURS", "NORMAL_POINTS", "SIDE_SEPARATION_DEG", "TURNS", "UP_CONES_DEG",
+           "YAW_WIDTH_DEG", "align_to_faces", "face_frames", "normal_rows", "surface_normals"]
 
 #: (24, 3, 3) float64: the rotations of the cube onto itself (the box's turns), the identity first.
 TURNS = Rotation.create_group("O").as_matrix()
@@ -59,6 +64,9 @@ YAW_WIDTH_DEG = 6.0
 #: The directions about the up axis the density is evaluated at (a quarter turn's, modulo which
 #: the side faces repeat, in steps of 0.25 degrees).
 YAW_STEPS = 360
+#: The next densest side direction is the densest peak of the density at least this far (degrees,
+#: modulo a quarter turn) from the densest: nearer, it is the same face's scatter.
+SIDE_SEPARATION_DEG = 10.0
 #: The predicted up axis's pull in the refinement, as a share of the normals' count: it settles
 #: the up axis where the faces leave it free (one face seen alone).
 START_WEIGHT = 0.01
@@ -103,36 +111,48 @@ def _up_axis(normals: np.ndarray, up: np.ndarray) -> np.ndarray:
     return up
 
 
-def _side_direction(normals: np.ndarray, up: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """(3,) float64 unit, across ``up`` (3,) unit: the densest direction of the flat normals
-    (m, 3) across the up axis, modulo a quarter turn about it; ``x`` (3,) unit across ``up``
-    where no normal lies across it."""
+def _side_directions(normals: np.ndarray, up: np.ndarray, x: np.ndarray, count: int) -> list[np.ndarray]:
+    """[(3,) float64 unit, across ``up`` (3,) unit]: the densest direction of the flat normals
+    (m, 3) across the up axis, modulo a quarter turn about it, then, where ``count`` is 2 and
+    there is one, the next densest (:data:`SIDE_SEPARATION_DEG`); [``x``] ((3,) unit across
+    ``up``) where no normal lies across it."""
     across = normals[np.abs(normals @ up) <= np.sin(np.radians(UP_CONES_DEG[-1]))]
     if len(across) == 0:
-        return x
+        return [x]
     y = np.cross(up, x)
     # Four times the angle about the up axis: a box's four sides fall on one direction.
     angles = 4.0 * np.arctan2(across @ y, across @ x)
     grid = np.arange(YAW_STEPS) * (2.0 * np.pi / YAW_STEPS)
     kappa = 1.0 / np.radians(4.0 * YAW_WIDTH_DEG) ** 2
     density = np.exp(kappa * (np.cos(grid[:, None] - angles[None, :]) - 1.0)).sum(axis=1)
-    angle = grid[int(np.argmax(density))] / 4.0
-    return np.cos(angle) * x + np.sin(angle) * y
+    peaks = np.flatnonzero((density >= np.roll(density, 1)) & (density >= np.roll(density, -1)))
+    peaks = peaks[np.argsort(-density[peaks], kind="stable")]
+    # Separations as angles about the up axis (a quarter of the grid's), modulo a quarter turn.
+    apart = np.abs((grid[peaks] - grid[peaks[0]] + np.pi) % (2.0 * np.pi) - np.pi) / 4.0
+    chosen = [peaks[0]] + ([] if count < 2 else list(peaks[apart >= np.radians(SIDE_SEPARATION_DEG)][:1]))
+    return [np.cos(grid[k] / 4.0) * x + np.sin(grid[k] / 4.0) * y for k in chosen]
 
 
-def align_to_faces(R: np.ndarray, normals: np.ndarray, flatness: np.ndarray) -> np.ndarray:
-    """(3, 3) float64: of the frames whose axes the flat points' normals (normals (n, 3) unit,
-    flatness (n,), :func:`surface_normals`) lie along (module docstring), the one nearest to R
-    (3, 3), a proper rotation; R itself where no flat normal lies along or across its up axis
-    (canonical +y)."""
+def face_frames(R: np.ndarray, normals: np.ndarray, flatness: np.ndarray, count: int = 1) -> list[np.ndarray]:
+    """[(3, 3) float64]: of the frames whose axes the flat points' normals (normals (n, 3)
+    unit, flatness (n,), :func:`surface_normals`) lie along (module docstring), the one nearest
+    to R (3, 3), a proper rotation; with ``count`` 2, then that of the next densest side
+    direction, where there is one; [R] itself where no flat normal lies along or across its up
+    axis (canonical +y)."""
     R = np.asarray(R, dtype=np.float64)
     n = np.asarray(normals, dtype=np.float64)[np.asarray(flatness) <= FLATNESS_MAX]
     c = np.abs(n @ R[:, 1])
     if not ((c >= np.cos(np.radians(UP_CONES_DEG[0]))) | (c <= np.sin(np.radians(UP_CONES_DEG[0])))).any():
-        return R
+        return [R]
     up = _up_axis(n, R[:, 1])
     x = R[:, 0] - (R[:, 0] @ up) * up  # the predicted frame's x, across the up axis
-    x = _side_direction(n, up, x / np.linalg.norm(x))
-    faces = np.stack([x, up, np.cross(x, up)], axis=1)
-    turned = faces @ TURNS
-    return turned[int(np.argmax(np.einsum("kij,ij->k", turned, R)))]
+    frames = []
+    for side in _side_directions(n, up, x / np.linalg.norm(x), count):
+        turned = np.stack([side, up, np.cross(side, up)], axis=1) @ TURNS
+        frames.append(turned[int(np.argmax(np.einsum("kij,ij->k", turned, R)))])
+    return frames
+
+
+def align_to_faces(R: np.ndarray, normals: np.ndarray, flatness: np.ndarray) -> np.ndarray:
+    """(3, 3) float64: the first of :func:`face_frames`, that of the densest side direction."""
+    return face_frames(R, normals, flatness)[0]

@@ -75,9 +75,9 @@ from .modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fi
                     grouped_folds, part_geometry)
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
                        posed_sqdist)
-from .boxframe import align_to_faces, surface_normals
+from .boxframe import face_frames, surface_normals
 from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
-from .views import TEMPLATE_WEIGHTS, ViewPrior, nearest_view_deg, views_from_list
+from .views import TEMPLATE_WEIGHTS, ViewPrior, block_of, nearest_view_deg, views_from_list
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
 FROM_PARTS = -1
@@ -342,16 +342,17 @@ def calibrated_parts(cal_parts: Calibration, net_labels: np.ndarray, obs: Observ
     return obs.norm.pose_from_norm(*_network_frame_parts(cal_parts, net_labels, obs))
 
 
-def _snapped_parts(mode: NetCalibration, obs: Observation, box_frame: bool
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """(R (P, 3, 3), t (P, 3)): the one-mode calibration's part poses (scan frame, category
-    order), the object frame snapped onto the visible faces where ``box_frame``; the snap moves
-    every part with the root (their relative poses kept)."""
+def _snapped_frames(mode: NetCalibration, obs: Observation, box_frame: bool, sides: int = 1
+                    ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """[(R (P, 3, 3), t (P, 3))]: the one-mode calibration's part poses (scan frame, category
+    order), the object frame snapped onto the visible faces where ``box_frame``, then, where
+    ``sides`` is 2 and there is one, snapped to the next densest side direction
+    (:func:`opalign.train.boxframe.face_frames`); the snap moves every part with the root
+    (their relative poses kept)."""
     R, t = calibrated_parts(mode.parts, mode.net_labels, obs)
-    if box_frame:
-        snapped = align_to_faces(R[0], *obs.normals)
-        R = (snapped @ R[0].T) @ R
-    return R, t
+    if not box_frame:
+        return [(R, t)]
+    return [((snapped @ R[0].T) @ R, t) for snapped in face_frames(R[0], *obs.normals, sides)]
 
 
 def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np.ndarray, obs: Observation
@@ -390,17 +391,27 @@ def posed_parts(cal: NetCalibration, category: Category, obs: Observation
     t (P, 3), the template's fit from R[0], t[0] where the turn's choice made it at the
     template's own search margin (zero), else None):
     canonical -> scan frame part poses, category order, the object frame snapped onto the
-    visible faces (:func:`_snapped_parts`) and turned where the calibration says so; a turn of
-    the canonical frame turns each part's."""
+    visible faces (:func:`_snapped_frames`) and turned where the calibration says so, the
+    turn chosen among both side directions' frames where its view prior says so; a turn of the
+    canonical frame turns each part's."""
     mode = cal.for_observation(obs)
-    R, t = _snapped_parts(mode, obs, mode.box_frame)
     prior = mode.view_prior
+    frames = _snapped_frames(mode, obs, mode.box_frame, 1 if prior is None else prior.sides)
     if prior is None:
-        return mode, R, t, None
-    costs, fits = (None, {}) if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
-    turn = prior.turn(R[0], costs, _turn_features(R, t, obs))
+        return mode, *frames[0], None
+    costs, fits, features = [], [], []
+    for R, t in frames:
+        cost_of, fits_of = (None, {}) if mode.template is None else _turn_costs(mode.template, category, R, t, obs)
+        costs.append(cost_of)
+        fits.append(fits_of)
+        features.append(_turn_features(R, t, obs))
+    if len(frames) == 1:
+        f, turn = 0, prior.turn(frames[0][0][0], costs[0], features[0])
+    else:
+        f, turn = prior.turn_among(np.stack([R[0] for R, _ in frames]), costs, features)
+    R, t = frames[f]
     plain = mode.template is None or mode.template.search_bias == 0
-    return mode, R @ turn, t, fits.get(turn.tobytes()) if plain else None
+    return mode, R @ turn, t, fits[f].get(turn.tobytes()) if plain else None
 
 
 def _num_mode_features(num_parts: int, views) -> int:
@@ -598,13 +609,14 @@ def _scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.n
 CLASSIFIERS = ("linear", "hidden")
 
 
-def _way_name(box: bool, weight: float | None, classifier: str | None = None) -> str:
+def _way_name(box: bool, weight: float | None, classifier: str | None = None, sides: int = 1) -> str:
     """A way of correcting the object frame, for the record: "network", "faces", "views",
     "faces, views", "views, template 200", "faces, views, classifier", "faces, views, hidden
-    classifier"..."""
+    classifier", "faces, views, hidden classifier, two sides"..."""
     words = (["faces"] if box else []) + ([] if weight is None else ["views"])
     words += [f"template {weight:g}"] if weight else []
     words += [] if classifier is None else ["classifier" if classifier == "linear" else f"{classifier} classifier"]
+    words += ["two sides"] if sides == 2 else []
     return ", ".join(words) or "network"
 
 
@@ -711,35 +723,46 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     """
     S, P = len(observations), cat.num_parts
     weights = [None] + ([0.0, *TEMPLATE_WEIGHTS] if templates is not None else [0.0])
-    # (box frame, template weight or None: no view prior, turn classifier or None), simple to elaborate.
-    ways = [(False, None, None)]
+    # (box frame, template weight or None: no view prior, turn classifier or None, the side
+    # directions whose frames it chooses among), simple to elaborate.
+    ways = [(False, None, None, 1)]
     if frames:
-        ways += [(box, w, None) for box in (False, True) for w in weights][1:]
-        ways += [(box, 0.0, kind) for kind in CLASSIFIERS for box in (False, True)] if templates is not None else []
-    boxes = sorted({way[0] for way in ways})
-    # What predict would do under each way, each piece computed once per scan: the snapped frame
-    # per box setting, its candidate turns, their costs and features, the search per distinct pose.
+        ways += [(box, w, None, 1) for box in (False, True) for w in weights][1:]
+        if templates is not None:
+            ways += [(box, 0.0, kind, 1) for kind in CLASSIFIERS for box in (False, True)]
+            ways += [(True, 0.0, kind, 2) for kind in CLASSIFIERS]
+    sides_of = {box: max(way[3] for way in ways if way[0] == box) for box, *_ in ways}
+    # What predict would do under each way, each piece computed once per scan: per box setting
+    # the snapped frames, their candidate turns, costs and features, the search per distinct pose.
     snapped, net_labels = [{} for _ in range(S)], []
-    candidates = {box: [None] * S for box in boxes}
+    candidates = {(box, sides): [None] * S for box, _, _, sides in ways}
     for i, obs in enumerate(observations):
         template = None if templates is None else templates[fold[i]]
         mode = cal if modes is None else cal.in_mode(bool(modes[i]))
         net_labels.append(np.argsort(mode.net_labels)[obs.estimate.labels])
-        for box in boxes:
-            R, t = _snapped_parts(mode, obs, box)
-            turns, scores = ViewPrior(R_gt[fold != fold[i], 0]).candidates(R[0])
-            costs = features = None
-            fits = {}
-            if template is not None and len(turns) > 1:
-                cost_of, fits = _turn_costs(template, cat, R, t, obs)
-                costs = cost_of(turns)
-                features = _turn_features(R, t, obs)(turns, scores, costs)
-                errors = rotation_error_deg(R[0] @ turns, R_gt[i, 0])
-                candidates[box][i] = features, int(np.argmin(errors)) if errors.min() < RIGHT_TURN_DEG else -1
-            snapped[i][box] = R, t, turns, scores, costs, features, fits
+        for box, most in sides_of.items():
+            found = []
+            for R, t in _snapped_frames(mode, obs, box, most):
+                turns, scores = ViewPrior(R_gt[fold != fold[i], 0]).candidates(R[0])
+                found.append([R, t, turns, scores, None, None, {}])
+            if template is not None and sum(len(entry[2]) for entry in found) > 1:
+                for entry in found:
+                    R, t, turns, scores = entry[:4]
+                    cost_of, entry[6] = _turn_costs(template, cat, R, t, obs)
+                    entry[4] = cost_of(turns)
+                    entry[5] = _turn_features(R, t, obs)(turns, scores, entry[4])
+                for sides in range(1, most + 1):
+                    used = found[:sides]
+                    if sum(len(entry[2]) for entry in used) > 1:
+                        errors = np.concatenate([rotation_error_deg(R[0] @ turns, R_gt[i, 0])
+                                                 for R, _, turns, *_ in used])
+                        right = int(np.argmin(errors)) if errors.min() < RIGHT_TURN_DEG else -1
+                        candidates[box, sides][i] = np.concatenate([entry[5] for entry in used]), right
+            snapped[i][box] = found
     folds = np.unique(fold)
-    classifiers = {(box, kind): {k: _turn_classifier(candidates[box], np.flatnonzero(fold != k), kind) for k in folds}
-                   for box, _, kind in ways if kind is not None}
+    classifiers = {(box, kind, sides): {k: _turn_classifier(candidates[box, sides], np.flatnonzero(fold != k), kind)
+                                        for k in folds}
+                   for box, _, kind, sides in ways if kind is not None}
     uses = 1 if templates is None else 4  # the network; the search; with the root refined; shifted
     iou, rotation = np.zeros((S, len(ways), uses)), np.zeros((S, len(ways), uses))
     # Per scan, by pose: the network's parts and the searches (:func:`_searches`); each way's pose.
@@ -748,11 +771,20 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
         template = None if templates is None else templates[fold[i]]
         views = R_gt[fold != fold[i], 0]
         scored = {}
-        for w, (box, weight, kind) in enumerate(ways):
-            R, t, turns, scores, costs, features, fits = snapped[i][box]
-            prior = ViewPrior(views, weight or 0.0, None if kind is None else classifiers[box, kind][fold[i]])
-            turn = np.eye(3) if weight is None else prior.choose(turns, scores, costs, features)
-            key = (box, turn.tobytes())
+        for w, (box, weight, kind, sides) in enumerate(ways):
+            used = snapped[i][box][:sides]
+            prior = ViewPrior(views, weight or 0.0, None if kind is None else classifiers[box, kind, sides][fold[i]])
+            if weight is None:
+                frame, turn = 0, np.eye(3)
+            else:
+                # The choice among every used frame's candidates together (features None: one candidate).
+                scores = np.concatenate([entry[3] for entry in used])
+                costs = None if used[0][4] is None else np.concatenate([entry[4] for entry in used])
+                features = None if used[0][5] is None else np.concatenate([entry[5] for entry in used])
+                frame, j = block_of([len(entry[2]) for entry in used], prior.choose(scores, costs, features))
+                turn = used[frame][2][j]
+            R, t, *_, fits = used[frame]
+            key = (box, frame, turn.tobytes())
             if key not in scored:
                 R_w = R @ turn
                 searched = fits.get(turn.tobytes())
@@ -768,12 +800,12 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     w = int(np.flatnonzero(best <= best.min() + FRAME_TIE_DEG)[0])
     if best[w] > best[0] - MIN_FRAME_GAIN_DEG:
         w = 0
-    box, weight, kind = ways[w]
+    box, weight, kind, sides = ways[w]
     cal.box_frame = box
     cal.frames_cross_validated = {_way_name(*way): float(v) for way, v in zip(ways, best)}
     if weight is not None:
-        classifier = None if kind is None else _turn_classifier(candidates[box], np.arange(S), kind)
-        cal.view_prior = ViewPrior(R_gt[:, 0].copy(), weight, classifier)
+        classifier = None if kind is None else _turn_classifier(candidates[box, sides], np.arange(S), kind)
+        cal.view_prior = ViewPrior(R_gt[:, 0].copy(), weight, classifier, sides)
     if templates is None:
         return
     iou, rotation = iou[w], rotation[w]

@@ -389,7 +389,7 @@ def second_mode_record(calibration) -> dict | None:
 def frames_record(calibration) -> dict | None:
     """The calibration's object frame corrections for a model's record: the box frame, the view
     prior's template weight (None: no view prior), which turn classifier chooses ("linear",
-    "hidden"; None: none), and the
+    "hidden"; None: none) among the turns of how many side directions' frames, and the
     cross-validated mean part rotation error (degrees) of each way tried; None where none was
     tried."""
     figures = None if calibration is None else calibration.frames_cross_validated
@@ -400,6 +400,7 @@ def frames_record(calibration) -> dict | None:
             "view_prior_template_weight": None if prior is None else float(prior.template_weight),
             "view_prior_classifier": None if prior is None or prior.classifier is None else (
                 "linear" if prior.classifier.hidden is None else "hidden"),
+            "view_prior_sides": None if prior is None else prior.sides,
             "cross_validated_rotation_deg": {k: round(v, 2) for k, v in figures.items()}}
 
 

@@ -21,7 +21,9 @@ them apart: the turns within :data:`TURN_WINDOW_DEG` of the nearest are scored b
 plus ``template_weight`` times the template's fit cost (:meth:`ViewPrior.turn`); the
 calibration picks the weight per category (0: the views alone) from :data:`TEMPLATE_WEIGHTS`.
 Or a turn classifier (:mod:`opalign.train.turns`), which also reads what faces the points show
-under each turn, chooses among them.
+under each turn, chooses among them, and where the calibration says so among the turns of the
+box frames of both the densest and the next densest side direction
+(:func:`opalign.train.boxframe.face_frames`: a door open wide may outweigh the box's faces).
 
 This is a prior on how the scans are taken, learned from the training scans (training GT, read
 only by the calibration). :mod:`opalign.train.calibrate` keeps it only where instance-grouped
@@ -40,7 +42,7 @@ from .boxframe import TURNS
 from .modes import ModeClassifier
 from .turns import TURN_FEATURES
 
-__all__ = ["TEMPLATE_WEIGHTS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "nearest_view_deg",
+__all__ = ["TEMPLATE_WEIGHTS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "block_of", "nearest_view_deg",
            "views_from_list"]
 
 #: How much closer to the training views (degrees) a turn must bring the frame to replace the
@@ -67,6 +69,14 @@ def nearest_view_deg(R: np.ndarray, views: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip((traces - 1.0) / 2.0, -1.0, 1.0)))
 
 
+def block_of(counts, k: int) -> tuple[int, int]:
+    """(f, j): of blocks of ``counts[f]`` items laid end to end, the block f that item k falls
+    in and its index j there (the frame and the turn of a choice among several frames' turns)."""
+    ends = np.cumsum(counts)
+    f = int(np.searchsorted(ends, k, side="right"))
+    return f, int(k - (ends[f - 1] if f else 0))
+
+
 def views_from_list(values) -> np.ndarray:
     """(K, 3, 3) float64: the rotations of a record's nested list (K >= 1); BadInputError
     unless they are rotations."""
@@ -85,12 +95,15 @@ class ViewPrior:
     views (K, 3, 3) float64: GT object (root part) rotations of the training scans, canonical ->
     camera. template_weight: degrees per unit of the part template's fit cost added to each
     candidate turn's score (0: the nearest view alone chooses). classifier: the turn classifier
-    (:mod:`opalign.train.turns`) that chooses among the candidates instead, or None.
+    (:mod:`opalign.train.turns`) that chooses among the candidates instead, or None. sides: the
+    box frames whose candidates it chooses among (1, or 2 with a classifier:
+    :func:`opalign.train.boxframe.face_frames`' count, :meth:`turn_among`).
     """
 
     views: np.ndarray
     template_weight: float = 0.0
     classifier: ModeClassifier | None = None
+    sides: int = 1
 
     def candidates(self, R_root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(turns (T, 3, 3), scores (T,) float64), T >= 1, best first: the turns of an object
@@ -114,22 +127,33 @@ class ViewPrior:
             return turns[0]
         classify = self.classifier is not None and features is not None
         costs = costs(turns) if costs is not None and (self.template_weight > 0 or classify) else None
-        return self.choose(turns, scores, costs, features(turns, scores, costs) if classify else None)
+        return turns[self.choose(scores, costs, features(turns, scores, costs) if classify else None)]
 
-    def choose(self, turns: np.ndarray, scores: np.ndarray, costs=None, features=None) -> np.ndarray:
-        """(3, 3) float64: the best of :meth:`candidates`' ``turns`` (T, 3, 3) and ``scores`` (T,):
-        the classifier's most probable turn where it and their features (T, TURN_FEATURES) are
-        given, else the best score once the template's fit costs (T,), where given, weigh in."""
+    def turn_among(self, roots: np.ndarray, costs: list, features: list) -> tuple[int, np.ndarray]:
+        """(f, G (3, 3) float64): of the candidate turns of every frame f's predicted root
+        rotation roots[f] (F, 3, 3) together, the one the classifier finds most probable, and its
+        frame; costs[f], features[f]: :meth:`turn`'s, of frame f (the features are needed)."""
+        found = [self.candidates(R) for R in roots]
+        blocks = [features_of(turns, scores, None if cost_of is None else cost_of(turns))
+                  for (turns, scores), cost_of, features_of in zip(found, costs, features)]
+        k = self.choose(np.concatenate([scores for _, scores in found]), None, np.concatenate(blocks))
+        f, j = block_of([len(turns) for turns, _ in found], k)
+        return f, found[f][0][j]
+
+    def choose(self, scores: np.ndarray, costs=None, features=None) -> int:
+        """The index of the best of :meth:`candidates`' turns, given their ``scores`` (T,): the
+        classifier's most probable where it and their features (T, TURN_FEATURES) are given,
+        else the best score once the template's fit costs (T,), where given, weigh in."""
         if self.classifier is not None and features is not None:
-            return turns[int(np.argmax(self.classifier.probability(features)))]
+            return int(np.argmax(self.classifier.probability(features)))
         if self.template_weight > 0 and costs is not None:
             scores = scores + self.template_weight * np.asarray(costs, dtype=np.float64)
-        return turns[int(np.argmin(scores))]
+        return int(np.argmin(scores))
 
     def to_dict(self) -> dict:
         return {"views": np.asarray(self.views, dtype=np.float64).round(6).tolist(),
                 "template_weight": float(self.template_weight),
-                "classifier": None if self.classifier is None else self.classifier.to_dict()}
+                "classifier": None if self.classifier is None else self.classifier.to_dict(), "sides": self.sides}
 
     @classmethod
     def from_dict(cls, obj: dict) -> "ViewPrior":
@@ -138,9 +162,12 @@ class ViewPrior:
             views = views_from_list(obj["views"])
             weight = float(obj.get("template_weight", 0.0))
             classifier = obj.get("classifier")
+            sides = obj.get("sides", 1)
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise BadInputError(f"not a view prior ({err})") from None
         classifier = None if classifier is None else ModeClassifier.from_dict(classifier, TURN_FEATURES)
         if not np.isfinite(weight) or weight < 0:
             raise BadInputError(f"the view prior's template weight must be >= 0, got {weight}")
-        return cls(views, weight, classifier)
+        if sides not in (1, 2) or (sides == 2 and classifier is None):
+            raise BadInputError(f"the view prior's sides must be 1, or 2 with a classifier, got {sides!r}")
+        return cls(views, weight, classifier, int(sides))

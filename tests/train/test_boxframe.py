@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from opalign.errors import ShapeError
 from opalign.eval.metrics import rotation_error_deg
-from opalign.train.boxframe import FLATNESS_MAX, TURNS, align_to_faces, surface_normals
+from opalign.train.boxframe import FLATNESS_MAX, SIDE_SEPARATION_DEG, TURNS, align_to_faces, face_frames, surface_normals
 
 
 def _reference_normals(points, k):
@@ -102,6 +102,38 @@ def test_a_door_swung_open_does_not_pull_the_frame(seed, swing_deg):
     tilt = Rotation.from_rotvec(np.radians(10.0) * np.array([1.0, 0.0, 1.0]) / np.sqrt(2)).as_matrix()
     found = align_to_faces(R_true @ tilt, *surface_normals(points))
     assert rotation_error_deg(found, R_true) < 1.5
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(20.0, 70.0))
+def test_a_door_seen_larger_than_the_box_gives_the_second_frame(seed, swing_deg):
+    # The box's top and one side, and a door swung open showing more than the side: the door's
+    # direction is the densest, the box's the next; both frames come back, the box's among them.
+    R_true = Rotation.random(random_state=seed).as_matrix()
+    points = np.r_[_box_faces(300, seed, faces=(0, 1)), _door(700, seed, swing_deg=swing_deg)] @ R_true.T
+    start = R_true @ Rotation.from_rotvec([0.0, np.radians(5.0), 0.0]).as_matrix()
+    normals, flatness = surface_normals(points)
+    first, *rest = face_frames(start, normals, flatness, count=2)
+    np.testing.assert_array_equal(first, align_to_faces(start, normals, flatness))
+    assert len(face_frames(start, normals, flatness)) == 1
+    assert len(rest) == 1
+    # Each frame is one of the box's turns about the up axis, off by the door's swing or not.
+    errors = [min(rotation_error_deg(frame @ turn, R_true) for turn in TURNS) for frame in (first, rest[0])]
+    door = min(abs(swing_deg - 90.0 * k) for k in range(2))
+    assert errors[1] < 1.5 and abs(errors[0] - door) < 1.5
+    for frame in (first, rest[0]):
+        np.testing.assert_allclose(frame[:, 1] @ R_true[:, 1], 1.0, atol=1e-3)
+
+
+def test_one_side_direction_gives_one_frame():
+    # A box alone: its four sides fall on one direction, and no other lies SIDE_SEPARATION_DEG away.
+    R_true = Rotation.random(random_state=8).as_matrix()
+    points = _box_faces(1024, 8) @ R_true.T
+    start = R_true @ Rotation.from_rotvec([0.1, 0.2, 0.0]).as_matrix()
+    frames = face_frames(start, *surface_normals(points), count=2)
+    assert all(min(rotation_error_deg(frame @ turn, R_true) for turn in TURNS) < 1.5 for frame in frames)
+    if len(frames) == 2:
+        assert rotation_error_deg(frames[0], frames[1]) >= SIDE_SEPARATION_DEG - 0.5
 
 
 @settings(max_examples=15, deadline=None)

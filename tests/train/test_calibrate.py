@@ -340,7 +340,9 @@ def test_the_view_prior_turns_back_frames_no_camera_could_have_seen(laptop_train
     # The turn classifiers are tried too, with and without the faces; being the most elaborate
     # ways, they are not kept where a simpler one is as good.
     assert {"views, classifier", "faces, views, classifier", "views, hidden classifier",
-            "faces, views, hidden classifier"} <= set(figures) and cal.view_prior.classifier is None
+            "faces, views, hidden classifier", "faces, views, classifier, two sides",
+            "faces, views, hidden classifier, two sides"} <= set(figures) and cal.view_prior.classifier is None
+    assert cal.view_prior.sides == 1
     # Exact frames lose by being snapped onto faces from 128 points' normals.
     assert not cal.box_frame and figures["faces, views"] > 1e-3
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False, frames=False,

@@ -7,10 +7,11 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
+from opalign.eval.metrics import rotation_error_deg
 from opalign.train.modes import ModeClassifier
 from opalign.train.turns import TURN_FEATURES
 from opalign.train.boxframe import TURNS
-from opalign.train.views import TURN_MARGIN_DEG, TURN_WINDOW_DEG, ViewPrior, nearest_view_deg
+from opalign.train.views import TURN_MARGIN_DEG, TURN_WINDOW_DEG, ViewPrior, block_of, nearest_view_deg
 
 
 def _views(n, seed, yaw_deg=20.0, pitch=(10.0, 40.0)):
@@ -172,3 +173,53 @@ def test_the_turn_classifier_chooses_among_the_candidates_and_round_trips():
         ViewPrior.from_dict(bad)
     with pytest.raises(BadInputError):
         ViewPrior.from_dict(prior.to_dict() | {"classifier": [1, 2]})
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.integers(1, 5), min_size=1, max_size=4), st.data())
+def test_block_of_finds_an_item_of_blocks_laid_end_to_end(counts, data):
+    k = data.draw(st.integers(0, sum(counts) - 1))
+    flat = [(f, j) for f, count in enumerate(counts) for j in range(count)]
+    assert block_of(counts, k) == flat[k]
+
+
+def test_the_turn_among_two_frames_is_the_classifiers_best_of_both():
+    views = _views(300, 6, yaw_deg=75.0)
+    truth = _views(1, 7, yaw_deg=10.0)[0]
+    # The first frame is off by 30 degrees about the up axis, every one of its turns wrong; the
+    # second is the truth turned a quarter.
+    off = Rotation.from_rotvec([0.0, np.radians(30.0), 0.0]).as_matrix()
+    quarter = Rotation.from_rotvec([0.0, np.pi / 2, 0.0]).as_matrix()
+    roots = np.stack([truth @ off, truth @ quarter.T])
+    asked = []
+
+    def features_of(frame):
+        def features(candidates, scores, fit_costs):
+            asked.append((frame, len(candidates), None if fit_costs is None else len(fit_costs)))
+            f = np.zeros((len(candidates), TURN_FEATURES))
+            f[:, 0] = -rotation_error_deg(roots[frame] @ candidates, truth)
+            return f
+        return features
+
+    weights = np.zeros(TURN_FEATURES)
+    weights[0] = 1.0
+    prior = ViewPrior(views, classifier=_classifier(weights), sides=2)
+    frame, turn = prior.turn_among(roots, [lambda c: np.zeros(len(c)), None], [features_of(0), features_of(1)])
+    assert frame == 1 and np.allclose(roots[1] @ turn, truth, atol=1e-9)
+    counts = [len(prior.candidates(R)[0]) for R in roots]
+    assert asked == [(0, counts[0], counts[0]), (1, counts[1], None)]
+    # The frames' order does not matter.
+    frame, turn = prior.turn_among(roots[::-1], [None, None], [features_of(1), features_of(0)])
+    assert frame == 0 and np.allclose(roots[1] @ turn, truth, atol=1e-9)
+
+
+def test_the_sides_round_trip_and_need_a_classifier():
+    views = _views(20, 8)
+    prior = ViewPrior(views, classifier=_classifier(np.ones(TURN_FEATURES)), sides=2)
+    assert ViewPrior.from_dict(prior.to_dict()).sides == 2
+    older = ViewPrior(views).to_dict()
+    del older["sides"]
+    assert ViewPrior.from_dict(older).sides == 1
+    for bad in (prior.to_dict() | {"sides": 3}, ViewPrior(views).to_dict() | {"sides": 2}):
+        with pytest.raises(BadInputError, match="sides"):
+            ViewPrior.from_dict(bad)
