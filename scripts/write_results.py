@@ -12,7 +12,9 @@ that made them. Already evaluated (method, category) pairs are reused unless --f
 model's loss and network settings, once in full and once with each regulariser switched off
 (L_regS, L_regD, L_regW, L_regJ), all with the same length (``--ablation-iterations``) so that
 only the switched term differs, each scored on the same test split. At the shipped model's own
-length the full row is the shipped model. Trained variants are reused unless --force.
+length the full row is the shipped model. Trained variants are reused unless --force. Without
+--ablation, the Table 4 of the docs/results.md it replaces is carried over, marked as such, with
+the commands that made it.
 """
 
 from __future__ import annotations
@@ -274,10 +276,33 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "floor), so its row is the full recipe trained again, and its difference from the full "
                   "row is what two runs of one recipe differ by.",
                   "", format_summary(ablation), ""]
-    lines += ["## Commands", "", "```", *commands, "```", ""]
     target = ROOT / "docs" / "results.md"
+    if not ablation and target.exists():
+        lines += carried_ablation(target.read_text())
+    lines += ["## Commands", "", "```", *commands, "```", ""]
     target.write_text("\n".join(lines))
     print(f"wrote {target}")
+
+
+#: Said under a Table 4 carried over from an earlier run (``carried_ablation``).
+CARRIED = ("Carried over from an earlier run of this script (made by the commands below), not measured "
+           "again in the run that wrote the rest of this page, which was not given --ablation.")
+
+
+def carried_ablation(previous: str) -> list[str]:
+    """The ablation section of a previous docs/results.md (``previous``), marked as carried over
+    and followed by the commands that made it, or [] where it has none: a run without
+    --ablation keeps the table rather than dropping it."""
+    start = previous.find("\n## Ablation")
+    if start < 0:
+        return []
+    end = previous.find("\n## ", start + 1)
+    section = previous[start + 1:end if end >= 0 else len(previous)].rstrip("\n").split("\n")
+    made_by = [line for line in previous.split("\n") if line.startswith("opalign ") and "/ablation/" in line]
+    if CARRIED not in section:
+        section[1:1] = ["", CARRIED]
+        section += ["", "```", *made_by, "```"]
+    return section + [""]
 
 
 if __name__ == "__main__":

@@ -1,0 +1,52 @@
+"""scripts/write_results.py: a run without --ablation keeps the earlier Table 4, marked as carried over."""
+
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("write_results", ROOT / "scripts" / "write_results.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+PREVIOUS = """# Results
+
+## opalign
+
+table
+
+## Ablation (the paper's Table 4) on laptop
+
+Each row trains 800 steps.
+
+| laptop | opalign full | 4.36 |
+
+## Commands
+
+```
+opalign generate --category laptop --num 200
+opalign evaluate --model m.pt --data d --method opalign --out /tmp/x/eval/ablation/laptop/full
+opalign train --category laptop --iterations 800 --out /tmp/x/ablation/laptop/no_regS.pt
+```
+"""
+
+
+def test_the_ablation_is_carried_over_once_with_its_commands():
+    script = _script()
+    section = script.carried_ablation(PREVIOUS)
+    assert section[0] == "## Ablation (the paper's Table 4) on laptop"
+    assert section.count(script.CARRIED) == 1 and "| laptop | opalign full | 4.36 |" in section
+    assert [line for line in section if line.startswith("opalign ")] == PREVIOUS.splitlines()[-3:-1]
+    assert not any(line.startswith("## Commands") or "generate" in line for line in section)
+    # Carried again, it is not marked twice nor its commands listed twice.
+    start, end = PREVIOUS.index("## Ablation"), PREVIOUS.index("## Commands")
+    again = PREVIOUS[:start] + "\n".join(section) + "\n" + PREVIOUS[end:]
+    assert script.carried_ablation(again) == section
+
+
+def test_no_ablation_section_carries_nothing():
+    assert _script().carried_ablation("# Results\n\n## opalign\n\ntable\n") == []
