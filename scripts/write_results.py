@@ -205,9 +205,9 @@ def frames_table() -> list[str]:
         kind = f.get("view_prior_classifier")
         prior = prior if not kind else "hidden-layer classifier" if kind == "hidden" else "linear classifier"
         prior += ", two side directions" if f.get("view_prior_sides") == 2 else ""
-        views, faces, classified = (_best(figures, lambda k: k.startswith("views") and not k.endswith("classifier")),
-                                    _best(figures, lambda k: k.startswith("faces, views") and not k.endswith("classifier")),
-                                    _best(figures, lambda k: k.endswith("classifier")))
+        views, faces, classified = (_best(figures, lambda k: k.startswith("views") and "classifier" not in k),
+                                    _best(figures, lambda k: k.startswith("faces, views") and "classifier" not in k),
+                                    _best(figures, lambda k: "classifier" in k))
         lines.append(f"| {category} | {'yes' if f['box_frame'] else 'no'} | {prior} "
                      f"| {figures['network']:.1f} / {views:.1f} / {faces:.1f} / {classified:.1f} |")
     return lines
@@ -237,7 +237,9 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "(docs/concepts.md), snapping the object frame onto the faces it sees (the box frame) "
                   "and turning it by the training views (the view prior, the part template's fit "
                   "weighing in at 200, 1,000 or 3,000 degrees per unit of cost, or the turn classifier "
-                  "choosing among the plausible turns by what the points show), each scored with its "
+                  "choosing among the plausible turns by what the points show: a logistic regression, or "
+                  "one over a hidden layer, among the turns of the box frame of the densest side direction "
+                  "or of the two densest together), each scored with its "
                   "best use of the articulation search below, and keeps the simplest way within 0.5 "
                   "degrees of the best where that beats none by 1 degree. The figures are the "
                   "cross-validated mean part rotation errors (training scans, not the test split).", "",
