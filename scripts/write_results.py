@@ -176,11 +176,11 @@ def _shipped_records(key: str):
 def template_table() -> list[str]:
     """What predict takes of each shipped model's articulation search, from its record."""
     lines = ["| category | units | cell share | template labels | search poses | root refined (turned and shifted, "
-             "or shifted) | label margin | search margin | IoU %, network / search / "
+             "or shifted) | label margin | search margin | state prior | IoU %, network / search / "
              "refined root / template on the network's parts / shifted root | rotation deg, network / search / "
              "refined root / shifted root, each with its labels "
              "| rotation deg of the parts output, under the network's / the template's labels |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for category, t in _shipped_records("calibration_template"):
         iou = " / ".join(f"{100 * v:.1f}" for v in t.get("cross_validated_iou", []))
         rot = " / ".join(f"{v:.1f}" for v in t.get("cross_validated_rotation_deg", []))
@@ -188,7 +188,7 @@ def template_table() -> list[str]:
         flags = " | ".join("yes" if t.get(k) else "no" for k in ("use_labels", "use_poses"))
         flags += " | " + ("no" if not t.get("use_root") else "turned" if t.get("root_turns", True) else "shifted")
         lines.append(f"| {category} | {t.get('units', 'metres')} | {t.get('cell_share', 0.0):g} | {flags} "
-                     f"| {t.get('label_bias', 0.0):g} | {t.get('search_bias', 0.0):g} | {iou} | {rot} | {by_labels} |")
+                     f"| {t.get('label_bias', 0.0):g} | {t.get('search_bias', 0.0):g} | {t.get('state_prior', 0.0):g} | {iou} | {rot} | {by_labels} |")
     return lines
 
 
@@ -260,7 +260,9 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "IoU figures are at their margin, cross-validated. In the search's cost a moving "
                   "part explains a point only where it is nearer by the search margin, the margin of "
                   "a grid whose search lowers the training scans' rotation error most (by 0.5 degrees "
-                  "at least); the search's rotation figures are at it. "
+                  "at least); the search's rotation figures are at it. The state prior (the weight, per "
+                  "observed point, of each joint's squared state off the middle of its range, in half "
+                  "ranges) is chosen the same way at that margin. "
                   "The template is built, and all of this fitted, in metres and in each scan's "
                   "normalisation scale (units), each part keeping the cells that a share of the training "
                   "scans put points of it in (cell share: flying pixels and the outskirts of parts that "

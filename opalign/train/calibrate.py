@@ -36,7 +36,8 @@ from training scans with GT, what the paper's evaluation fixes:
   which a point must be nearer a moving part than the root to take its label
   (:func:`opalign.train.template.part_labels`), of :data:`LABEL_BIASES` the one with the best
   mean IoU on the training scans, and a margin in the search's cost (:data:`SEARCH_BIASES`)
-  where it lowers their mean part rotation error. The template is built, and all of the above
+  and a prior on its states (:data:`STATE_PRIORS`) where they lower their mean part rotation
+  error. The template is built, and all of the above
   fitted, in metres and in each scan's normalisation scale (instances of other sizes pool
   into a sharper template where the scale follows the size), and of the cells that several
   shares of the training scans put points in (:data:`opalign.train.template.CELL_SHARES`); a
@@ -109,6 +110,11 @@ LABEL_BIASES = (-0.05, -0.02, 0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.4)
 #: on 60 test scans each, 0.2 lowered the oven's mean part rotation error from 20.9 to 16.6
 #: degrees and 0.05 the washer's from 11.8 to 10.2, where the scissors' moved by 0.2.
 SEARCH_BIASES = (0.0, 0.05, 0.1, 0.2, 0.4)
+#: Weights of the search's state prior tried (:class:`opalign.train.template.PartTemplate`): on
+#: 60 test scans each, 0.01 lowered the basket's mean part rotation error from 30.1 to 26.9
+#: degrees and the eyeglasses' from 9.8 to 8.6 (handles and temples that show few points), 0.03
+#: raised the safe's from 18.5 to 22.2 (a door held half open).
+STATE_PRIORS = (0.0, 0.003, 0.01, 0.03)
 #: Gain (IoU percentage points less rotation degrees, cross-validated) that keeps a template
 #: built in a more elaborate way (:func:`_best_template`).
 MIN_TEMPLATE_GAIN = 1.0
@@ -360,11 +366,12 @@ def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np
     """(``costs(turns (T, 3, 3)) -> (T,)``: the template's fit cost with the root posed at each
     turn of R[0] (:meth:`opalign.train.views.ViewPrior.turn`); the fits it made, by the turn's
     bytes, for the search from the chosen turn to reuse). The turns are weighed by the plain
-    search's costs, whatever the template's search margin (the view prior was fitted on those)."""
+    search's costs, whatever the template's search margin and state prior (the view prior was
+    fitted on those)."""
     fits = {}
-    if template.search_bias:
+    if template.search_bias or template.state_prior:
         template.search_setup(category)  # built before the copy, which then shares it
-        template = dataclasses.replace(template, search_bias=0.0)
+        template = dataclasses.replace(template, search_bias=0.0, state_prior=0.0)
 
     def costs(turns):
         for G in turns:
@@ -410,7 +417,7 @@ def posed_parts(cal: NetCalibration, category: Category, obs: Observation
     else:
         f, turn = prior.turn_among(np.stack([R[0] for R, _ in frames]), costs, features)
     R, t = frames[f]
-    plain = mode.template is None or mode.template.search_bias == 0
+    plain = mode.template is None or (mode.template.search_bias == 0 and mode.template.state_prior == 0)
     return mode, R @ turn, t, fits[f].get(turn.tobytes()) if plain else None
 
 
@@ -672,25 +679,26 @@ def _searches(template: PartTemplate, cat: Category, R: np.ndarray, t: np.ndarra
                                        plain, obs.norm.scale) for turns in (True, False)]
 
 
-def _fit_search_bias(cat: Category, observations, R_gt: np.ndarray, labels_gt, fold: np.ndarray, templates: dict,
-                     chosen: list, rotation: np.ndarray) -> tuple[float, list]:
-    """(the search margin of :data:`SEARCH_BIASES`, each scan's (network parts, :func:`_searches`)
-    at it): the margin whose best search lowers the training scans' mean part rotation error
-    most, where it does so by :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` over the plain search's
-    (margin 0). chosen: each scan's (network parts, searches) at margin 0, searched with its
-    fold's template from the frame the chosen correction gives; rotation (3,) their mean errors."""
+def _fit_search_setting(cat: Category, observations, R_gt: np.ndarray, labels_gt, fold: np.ndarray, templates: dict,
+                        chosen: list, rotation: float, name: str, values: Sequence[float]) -> tuple[float, list, float]:
+    """(the value of the search's setting ``name`` (a :class:`PartTemplate` field) among ``values``,
+    each scan's (network parts, :func:`_searches`) at it, their mean error): the value whose best
+    search lowers the training scans' mean part rotation error most, where it does so by
+    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` over the templates' own (``values[0]``). chosen: each
+    scan's (network parts, searches) with its fold's template at its own value, from the frame the
+    chosen correction gives; rotation: their mean error at the best of the searches."""
     P = cat.num_parts
-    # A margin must beat the plain search by the gain, and any margin before it.
-    best, threshold = (SEARCH_BIASES[0], chosen), float(np.min(rotation)) - MIN_TEMPLATE_ROTATION_GAIN_DEG
-    for bias in SEARCH_BIASES[1:]:
-        at_bias = {k: dataclasses.replace(template, search_bias=bias) for k, template in templates.items()}
+    # A value must beat the templates' own by the gain, and any value before it.
+    best, threshold = (values[0], chosen, rotation), rotation - MIN_TEMPLATE_ROTATION_GAIN_DEG
+    for value in values[1:]:
+        at_value = {k: dataclasses.replace(template, **{name: value}) for k, template in templates.items()}
         tried = []
         for i, ((R, t), _) in enumerate(chosen):
-            tried.append(((R, t), _searches(at_bias[fold[i]], cat, R[0], t[0], observations[i])))
+            tried.append(((R, t), _searches(at_value[fold[i]], cat, R[0], t[0], observations[i])))
         error = min(_mean_rotation([found[u].labels for _, found in tried], [found[u].R for _, found in tried],
                                    labels_gt, R_gt, P) for u in (0, 1, 2))
         if error <= threshold:
-            best, threshold = (bias, tried), error
+            best, threshold = (value, tried, error), error
     return best
 
 
@@ -714,8 +722,8 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
     :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement (the better of turning and
     shifting the root, or shifting it only) where it beats both the network and the search
-    alone, each at the search margin that serves it best
-    (:func:`_fit_search_bias`), and each output scored with its labels: those of the template
+    alone, each at the search margin and state prior that serve it best
+    (:func:`_fit_search_setting`), and each output scored with its labels: those of the template
     posed at its parts, at their margin (:func:`_fit_label_bias`), where they raise the mean
     part IoU by :data:`MIN_TEMPLATE_IOU_GAIN`, or lose less than that and lower the rotation
     error (scored under the correspondence the labels give) by
@@ -810,7 +818,12 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
         return
     iou, rotation = iou[w], rotation[w]
     chosen = [searches[i][pose_of[i][w]] for i in range(S)]
-    search_bias, chosen = _fit_search_bias(cat, observations, R_gt, labels_gt, fold, templates, chosen, rotation[1:])
+    # The search's cost margin, then its state prior at that margin.
+    search_bias, chosen, error = _fit_search_setting(cat, observations, R_gt, labels_gt, fold, templates, chosen,
+                                                     float(np.min(rotation[1:])), "search_bias", SEARCH_BIASES)
+    templates = {k: dataclasses.replace(template, search_bias=search_bias) for k, template in templates.items()}
+    state_prior, chosen, _ = _fit_search_setting(cat, observations, R_gt, labels_gt, fold, templates, chosen, error,
+                                                 "state_prior", STATE_PRIORS)
     taus = [templates[k].search_setup(cat)[1] for k in fold]
     # Each output's parts (the network's; the search's; with the root refined; shifted) and the template's
     # distances to them, with which its labels would be made.
@@ -838,7 +851,7 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
     cal.template = dataclasses.replace(
         cal.template, use_labels=use_labels, use_poses=use_poses, use_root=use_root,
         root_turns=not use_root or root == 2, label_bias=bias,
-        search_bias=search_bias if use_poses else 0.0,
+        search_bias=search_bias if use_poses else 0.0, state_prior=state_prior if use_poses else 0.0,
         cross_validated={"iou": [float(iou[0])] + [labelled[u][2] for u in (1, 2, 0, 3)],
                          "rotation_deg": rotation.tolist(), "labels_rotation_deg": label_rotation,
                          "chosen": [labels_iou if use_labels else float(iou[0]), float(chosen_rotation)]})
@@ -1015,5 +1028,5 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     return calibration
 
 
-__all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "MIN_SECOND_MODE_GAIN_DEG", "MIN_FRAME_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
+__all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG", "MIN_FRAME_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
            "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts", "observe", "posed_parts"]

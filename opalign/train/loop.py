@@ -415,7 +415,8 @@ def template_record(calibration) -> dict | None:
     figures = template.cross_validated or {}
     return {"use_labels": template.use_labels, "use_poses": template.use_poses, "use_root": template.use_root,
             "root_turns": template.root_turns,
-            "label_bias": template.label_bias, "search_bias": template.search_bias, "units": template.units,
+            "label_bias": template.label_bias, "search_bias": template.search_bias,
+            "state_prior": template.state_prior, "units": template.units,
             "cell_share": template.cell_share,
             **{f"cross_validated_{k}": [round(v, 3) for v in figures[k]] for k in CROSS_VALIDATED if k in figures}}
 

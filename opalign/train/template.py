@@ -111,7 +111,11 @@ class PartTemplate:
     normalisation scale (the network's, :class:`opalign.data.normalise.Normalisation`), so that
     instances of different sizes pool into one sharper template (:meth:`unit`). cell_share: the
     share of :func:`build_template` its parts were kept at (a record; 0 keeps every cell).
-    root_turns: whether the root refinement turns the root part as well as shifting it, or only
+    state_prior (>= 0): the weight, in the search's cost per observed point, of each joint's
+    squared state off the middle of its hinge's range, as a fraction of half the range: a part
+    that shows few points (a handle seen end on, or behind the basket) is held near the middle
+    rather than at any state that hides it. root_turns: whether the root refinement turns the
+    root part as well as shifting it, or only
     shifts it: a thin moving part (a basket's handle, a door) is searched about hinges placed by
     the root's translation, which the network's calibrated parts leave centimetres off where
     their rotation is already within a few degrees.
@@ -130,6 +134,7 @@ class PartTemplate:
     units: str = "metres"
     cell_share: float = 0.0
     root_turns: bool = True
+    state_prior: float = 0.0
     _setup: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -164,7 +169,8 @@ class PartTemplate:
                 "use_root": bool(self.use_root),
                 "cross_validated": self.cross_validated, "label_bias": float(self.label_bias),
                 "search_bias": float(self.search_bias), "units": self.units,
-                "cell_share": float(self.cell_share), "root_turns": bool(self.root_turns)}
+                "cell_share": float(self.cell_share), "root_turns": bool(self.root_turns),
+                "state_prior": float(self.state_prior)}
 
     @classmethod
     def from_dict(cls, obj: dict, category: Category) -> "PartTemplate":
@@ -188,6 +194,8 @@ class PartTemplate:
             share = float(obj.get("cell_share", 0.0))
             # Templates calibrated before the shift-only refinement existed turned the root too.
             turns = bool(obj.get("root_turns", True))
+            # Templates calibrated before the state prior existed had none.
+            state_prior = float(obj.get("state_prior", 0.0))
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a part template ({err})") from None
         arrays = parts + axes + pivots + states
@@ -195,11 +203,11 @@ class PartTemplate:
                 or any(len(p) == 0 for p in parts) or any(len(a) == 0 or a.shape != c.shape or s.shape != (len(a), 2)
                                                           for a, c, s in zip(axes, pivots, states))
                 or not all(np.isfinite(a).all() for a in arrays) or not np.isfinite(biases).all()
-                or biases[1] < 0 or units not in UNITS or not 0.0 <= share <= 1.0
+                or biases[1] < 0 or not (np.isfinite(state_prior) and state_prior >= 0) or units not in UNITS or not 0.0 <= share <= 1.0
                 or not all(np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6) for a in axes)):
             raise BadInputError(f"the part template does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
-        return cls(parts, axes, pivots, states, *flags, figures, *biases, units, share, turns)
+        return cls(parts, axes, pivots, states, *flags, figures, *biases, units, share, turns, state_prior)
 
 
 def _thin(chunks: list, cell: float, n: int, rng: np.random.Generator, share: float) -> np.ndarray:
@@ -367,8 +375,17 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
         spec = category.joints[k]
         return _inverse(M_R[spec.parent] @ R, t @ M_R[spec.parent].T + M_t[spec.parent])
 
-    def costs(k: int, floor: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
-        return grids[category.joints[k].child].motion_costs(q_search, floor, *moved(k, R, t), tau)
+    def costs(k: int, h: int, floor: np.ndarray, states: np.ndarray) -> np.ndarray:
+        motions = coarse[k][h] if states is None else _motion(category.joints[k].type, template.axes[k][h],
+                                                               template.pivots[k][h], states)
+        return (grids[category.joints[k].child].motion_costs(q_search, floor, *moved(k, *motions), tau)
+                + prior(k, h, coarse_states(k, h) if states is None else states))
+
+    def prior(k: int, h: int, states: np.ndarray) -> np.ndarray:
+        # The state prior, in the cost's units (a sum over the search rows): a part that shows
+        # few points is held near the middle of its range rather than anywhere they allow.
+        lo, hi = template.states[k][h]
+        return template.state_prior * len(rows) * ((states - (lo + hi) / 2) / ((hi - lo) / 2)) ** 2
 
     def lowered(floor: np.ndarray) -> np.ndarray:
         # The margin's cost, sum 1 - exp(-min(floor, d^2 + b tau^2) / tau^2), is the plain cost
@@ -384,9 +401,8 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
         R_inv, t_inv = _inverse(M_R[spec.child][None], M_t[spec.child][None])
         sqd[spec.child] = grids[spec.child].query(q @ R_inv[0].T + t_inv[0])[1]
 
-    def coarse_state(k: int, h: int, i: int) -> float:
-        lo, hi = template.states[k][h]
-        return lo + i * (hi - lo) / (COARSE_STATES - 1)
+    def coarse_states(k: int, h: int) -> np.ndarray:
+        return np.linspace(*template.states[k][h], COARSE_STATES)
 
     # Two moving parts on the root start from the best pair of their coarse states: searched in
     # turn, the first would take the second's points where they fit it (a basket's front handle
@@ -399,10 +415,13 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
             at = np.einsum("kij,nj->kni", np.concatenate(R_inv), q_search) + np.concatenate(t_inv)[:, None]
             sqdists.append(grids[spec.child].query(at.reshape(-1, 3).astype(np.float32))[1].reshape(len(at), -1))
         pairs = pair_costs(lowered(sqd[0, rows]), *sqdists, tau)
+        if template.state_prior:
+            held = [np.concatenate([prior(k, h, coarse_states(k, h)) for h in range(len(coarse[k]))]) for k in range(J)]
+            pairs = pairs + held[0][:, None] + held[1][None, :]
         best = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
         start = [divmod(int(b), COARSE_STATES) for b in best]
         for k, (h, i) in enumerate(start):
-            place(k, template.axes[k][h], template.pivots[k][h], coarse_state(k, h, i))
+            place(k, template.axes[k][h], template.pivots[k][h], float(coarse_states(k, h)[i]))
 
     for r in range(ROUNDS if J > 1 else 1):
         for k, spec in enumerate(category.joints):
@@ -410,12 +429,11 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
             if r == 0 and start is not None:
                 h, i = start[k]
             else:
-                tried = [costs(k, floor, *motions) for motions in coarse[k]]
+                tried = [costs(k, h, floor, None) for h in range(len(coarse[k]))]
                 h, i = np.unravel_index(int(np.argmin(tried)), (len(tried), COARSE_STATES))
-            axis, pivot = template.axes[k][h], template.pivots[k][h]
             step = np.ptp(template.states[k][h]) / (COARSE_STATES - 1)
-            fine = coarse_state(k, h, i) + np.linspace(-step, step, FINE_STATES)
-            place(k, axis, pivot, float(fine[int(np.argmin(costs(k, floor, *_motion(spec.type, axis, pivot, fine))))]))
+            fine = coarse_states(k, h)[i] + np.linspace(-step, step, FINE_STATES)
+            place(k, template.axes[k][h], template.pivots[k][h], float(fine[int(np.argmin(costs(k, h, floor, fine)))]))
     return M_R, M_t, sqd, found
 
 

@@ -17,7 +17,7 @@ from opalign.categories import get_category
 from opalign.data.normalise import Normalisation, sample_indices
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
 from opalign.errors import BadInputError
-from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, NetCalibration, _fit_frames, _fit_label_bias,
+from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, STATE_PRIORS, NetCalibration, _fit_frames, _fit_label_bias,
                                      _mode_features, _num_mode_features, _turn_classifier, assemble, calibrate_net,
                                      observe)
 from opalign.train.modes import fit_classifier, grouped_folds
@@ -289,7 +289,7 @@ def test_the_search_takes_over_where_the_part_level_sees_no_lid(laptop_train_30,
     iou, rotation = cal.template.cross_validated["iou"], cal.template.cross_validated["rotation_deg"]
     assert iou[1] > iou[0] + 0.2 and rotation[1] < rotation[0] - 10
     assert cal.template.label_bias in LABEL_BIASES and len(iou) == 5 and len(rotation) == 4
-    assert cal.template.search_bias in SEARCH_BIASES
+    assert cal.template.search_bias in SEARCH_BIASES and cal.template.state_prior in STATE_PRIORS
     assert len(cal.template.cross_validated["labels_rotation_deg"]) == 2
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).template is None
     back = NetCalibration.from_dict(cal.to_dict(), cat)
@@ -448,3 +448,26 @@ def test_a_second_mode_told_by_the_views_round_trips_and_picks_each_scans_mode(l
         NetCalibration.from_dict(record, get_category("laptop"))
     del older["second_mode"]["views"]
     assert NetCalibration.from_dict(older, get_category("laptop")).second.views is None
+
+
+@pytest.mark.parametrize("errors, kept", [
+    ({0.003: 9.7, 0.01: 9.2, 0.03: 9.0}, 0.03),  # each beats the one before: the last
+    ({0.003: 9.2, 0.01: 9.4, 0.03: 9.1}, 0.03),  # beats the best so far, not the one before
+    ({0.003: 9.2, 0.01: 9.3, 0.03: 9.5}, 0.003),
+    ({0.003: 9.6, 0.01: 9.8, 0.03: 10.5}, 0.0),  # none by the gain (0.5) over the templates' own
+])
+def test_a_search_setting_is_kept_where_it_lowers_the_rotation_error_by_the_gain(monkeypatch, errors, kept):
+    from opalign.train import calibrate
+
+    # Each search reports the setting it ran at, and the scans' error is that setting's.
+    monkeypatch.setattr(calibrate, "_searches", lambda template, *args: [SimpleNamespace(
+        labels=None, R=template.state_prior)] * 3)
+    monkeypatch.setattr(calibrate, "_mean_rotation", lambda labels, R, *args: errors[R[0]])
+    template = dataclasses.make_dataclass("Template", [("state_prior", float)])(0.0)
+    chosen = [((np.eye(3)[None], np.zeros((1, 3))), None)] * 4
+    value, tried, error = calibrate._fit_search_setting(
+        get_category("laptop"), [None] * 4, None, None, np.zeros(4, dtype=int), {0: template}, chosen, 10.0,
+        "state_prior", STATE_PRIORS)
+    assert value == kept
+    assert error == (10.0 if kept == 0.0 else errors[kept])
+    assert tried is chosen if kept == 0.0 else all(found[0].R == kept for _, found in tried)

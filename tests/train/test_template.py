@@ -124,8 +124,7 @@ def test_search_slides_a_drawer():
     assert np.mean(found.labels == labels) > 0.95
 
 
-def test_search_settles_two_moving_parts_together():
-    rng = np.random.default_rng(5)
+def _two_handles(rng):
     body = _box_surface([-0.2, -0.15, -0.15], [0.2, 0.15, 0.15], 5000, rng)
     x_axis = np.array([1.0, 0.0, 0.0])
     pivots = [np.array([0.0, 0.15, -0.12]), np.array([0.0, 0.15, 0.12])]
@@ -134,6 +133,12 @@ def test_search_settles_two_moving_parts_together():
     template = build_template(get_category("basket"), [[body], [handles[0]], [handles[1]]],
                               np.tile(x_axis, (S, 2, 1)), np.tile(np.stack(pivots), (S, 1, 1)),
                               rng.uniform(-1.4, 1.4, (S, 2)))
+    return template, body, handles, pivots, x_axis
+
+
+def test_search_settles_two_moving_parts_together():
+    rng = np.random.default_rng(5)
+    template, body, handles, pivots, x_axis = _two_handles(rng)
     truth = (-0.9, 0.7)  # each handle leans outwards
     posed = [body] + [_rotate(h, x_axis, c, s) for h, c, s in zip(handles, pivots, truth)]
     R, t = Rotation.random(random_state=6).as_matrix(), np.zeros(3)
@@ -142,6 +147,37 @@ def test_search_settles_two_moving_parts_together():
     step = max(np.ptp(span) for spans in template.states for span in spans) / (COARSE_STATES - 1)
     np.testing.assert_allclose(found.states, truth, atol=step)
     assert np.mean(found.labels == labels) > 0.95
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_state_prior_holds_a_part_that_shows_no_points_at_the_middle_of_its_range(seed):
+    rng = np.random.default_rng(seed)
+    template, body, handles, pivots, x_axis = _two_handles(rng)
+    cat = get_category("basket")
+    # Handle B is hidden: the search has nothing of it to go on but the prior.
+    truth_a = -0.9
+    x, _ = _observe([body, _rotate(handles[0], x_axis, pivots[0], truth_a)], np.eye(3), np.zeros(3), rng)
+    middle = [float(np.mean(span)) for span in template.states[1]]
+    step = max(np.ptp(span) for spans in template.states for span in spans) / (COARSE_STATES - 1)
+    plain = fit_articulation(template, cat, np.eye(3), np.zeros(3), x)
+    held = fit_articulation(dataclasses.replace(template, state_prior=0.01), cat, np.eye(3), np.zeros(3), x)
+    assert abs(plain.states[1] - middle[0]) > 2 * step  # the plain search leaves it anywhere
+    assert held.states[1] == pytest.approx(middle[0], abs=step)
+    # A part that shows its points is found where they are, prior or not.
+    assert plain.states[0] == pytest.approx(truth_a, abs=step)
+    assert held.states[0] == pytest.approx(truth_a, abs=step)
+
+
+def test_the_state_prior_round_trips_and_older_records_have_none():
+    cat = get_category("washer")
+    back = PartTemplate.from_dict(dataclasses.replace(WASHER, state_prior=0.01).to_dict(), cat)
+    assert back.state_prior == 0.01
+    old = WASHER.to_dict()
+    del old["state_prior"]
+    assert PartTemplate.from_dict(old, cat).state_prior == 0.0
+    for bad in (-0.01, float("nan")):
+        with pytest.raises(BadInputError, match="does not fit"):
+            PartTemplate.from_dict({**WASHER.to_dict(), "state_prior": bad}, cat)
 
 
 def test_template_round_trip_and_refusals():
