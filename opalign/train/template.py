@@ -11,6 +11,8 @@ state whose moved template explains the observed points best (a truncated chamfe
 :mod:`opalign.kernels.grid`) wins; a finer grid around it follows. Two moving parts on the root
 start from the best pair of their coarse states (:func:`opalign.kernels.grid.pair_costs`), and
 with several joints each is searched twice in turn, so that the moving parts settle together.
+Where the calibration says so, the cost holds a prior on the states too (``state_prior``): a
+part that shows few points is otherwise put at whatever state hides it.
 Each observed point then takes the label of the part that explains it best, a moving part only
 where it is nearer by a calibrated margin (:func:`part_labels`): a template pooled over
 instances blurs each moving part into the space that other instances' root parts fill, so that
@@ -203,7 +205,8 @@ class PartTemplate:
                 or any(len(p) == 0 for p in parts) or any(len(a) == 0 or a.shape != c.shape or s.shape != (len(a), 2)
                                                           for a, c, s in zip(axes, pivots, states))
                 or not all(np.isfinite(a).all() for a in arrays) or not np.isfinite(biases).all()
-                or biases[1] < 0 or not (np.isfinite(state_prior) and state_prior >= 0) or units not in UNITS or not 0.0 <= share <= 1.0
+                or biases[1] < 0 or not (np.isfinite(state_prior) and state_prior >= 0)
+                or units not in UNITS or not 0.0 <= share <= 1.0
                 or not all(np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6) for a in axes)):
             raise BadInputError(f"the part template does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
