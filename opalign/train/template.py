@@ -417,10 +417,8 @@ def _search(template: PartTemplate, category: Category, R_root: np.ndarray, t_ro
             R_inv, t_inv = zip(*(moved(k, *motions) for motions in coarse[k]))
             at = np.einsum("kij,nj->kni", np.concatenate(R_inv), q_search) + np.concatenate(t_inv)[:, None]
             sqdists.append(grids[spec.child].query(at.reshape(-1, 3).astype(np.float32))[1].reshape(len(at), -1))
-        pairs = pair_costs(lowered(sqd[0, rows]), *sqdists, tau)
-        if template.state_prior:
-            held = [np.concatenate([prior(k, h, coarse_states(k, h)) for h in range(len(coarse[k]))]) for k in range(J)]
-            pairs = pairs + held[0][:, None] + held[1][None, :]
+        held = [np.concatenate([prior(k, h, coarse_states(k, h)) for h in range(len(coarse[k]))]) for k in range(J)]
+        pairs = pair_costs(lowered(sqd[0, rows]), *sqdists, tau) + held[0][:, None] + held[1][None, :]
         best = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
         start = [divmod(int(b), COARSE_STATES) for b in best]
         for k, (h, i) in enumerate(start):
