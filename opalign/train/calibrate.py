@@ -369,9 +369,7 @@ def _turn_costs(template: PartTemplate, category: Category, R: np.ndarray, t: np
     search's costs, whatever the template's search margin and state prior (the view prior was
     fitted on those)."""
     fits = {}
-    if template.search_bias or template.state_prior:
-        template.search_setup(category)  # built before the copy, which then shares it
-        template = dataclasses.replace(template, search_bias=0.0, state_prior=0.0)
+    template = template.plain(category)
 
     def costs(turns):
         for G in turns:
@@ -417,7 +415,7 @@ def posed_parts(cal: NetCalibration, category: Category, obs: Observation
     else:
         f, turn = prior.turn_among(np.stack([R[0] for R, _ in frames]), costs, features)
     R, t = frames[f]
-    plain = mode.template is None or (mode.template.search_bias == 0 and mode.template.state_prior == 0)
+    plain = mode.template is None or mode.template.plain(category) is mode.template
     return mode, R @ turn, t, fits[f].get(turn.tobytes()) if plain else None
 
 

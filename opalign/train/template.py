@@ -28,7 +28,7 @@ Units: scans and what the search returns are metric (SPEC section 1); a template
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -161,6 +161,14 @@ class PartTemplate:
                       for k, spec in enumerate(category.joints)]
             self._setup = grids, tau, coarse
         return self._setup
+
+    def plain(self, category: Category) -> "PartTemplate":
+        """This template with the search's margin and state prior off (the plain search, which
+        the turn costs use), itself where both are off already; a copy shares its search setup."""
+        if not (self.search_bias or self.state_prior):
+            return self
+        self.search_setup(category)  # built before the copy, which then shares it
+        return replace(self, search_bias=0.0, state_prior=0.0)
 
     def to_dict(self) -> dict:
         return {"parts": [np.asarray(p, dtype=np.float64).round(5).tolist() for p in self.parts],
