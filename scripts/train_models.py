@@ -112,8 +112,10 @@ def recalibrate_category(category: str, args, log: logging.Logger) -> dict:
     calibration = calibrate_net(method.net_, data.calibration, category, config.num_points, PREDICT_SEED)
     method.calibration_ = calibration
     method.save(str(model))
-    log.info("%s: recalibrated in %.0f s: %s", category, time.perf_counter() - start, calibration.parts)
-    record["recalibrated"] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv])}
+    seconds = time.perf_counter() - start
+    log.info("%s: recalibrated in %.0f s: %s", category, seconds, calibration.parts)
+    record["recalibrated"] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv]),
+                              "calibrate_s": round(seconds, 1)}
     return score_and_ship(category, model, calibration, record, args)
 
 

@@ -1,7 +1,9 @@
 """Prediction speed and memory of every method, measured in one run.
 
 Throughput is measured with the model loaded (what a robot loop sees): the same 1024-point
-clouds of generated test scans go to each method in turn. Peak memory is that of a whole
+clouds of generated test scans go to each method in turn, in one process (the latency of one
+prediction after another) and in as many processes at once as there are cores to use (what a
+machine predicting for several cameras, or a folder of scans, gets from them). Peak memory is that of a whole
 ``opalign predict`` process on the shipped sample scan (the resident set at its peak,
 interpreter and libraries included), read from the child's resource usage.
 
@@ -10,13 +12,20 @@ Each method's shipped model of the category is used.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
+import queue
 import subprocess
 import sys
 import tempfile
 import time
+from typing import Sequence
 
 import numpy as np
+
+
+#: Seconds a bench worker process may take to load its model and predict before it counts as hung.
+_WORKER_TIMEOUT_S = 600
 
 
 def _clouds(category: str, num: int, num_points: int, seed: int) -> list[np.ndarray]:
@@ -61,48 +70,94 @@ def _peak_rss_mib(method: str, category: str, model: str) -> float:
 
 
 def run_predict_bench(category: str = "suitcase", num_scans: int = 10, num_points: int = 1024,
-                      repeats: int = 3, seed: int = 0) -> list[dict]:
-    """One row per method with a shipped ``category`` model: median latency (ms), throughput
-    (predictions per second, sequential, model loaded), peak process memory (MiB)."""
+                      repeats: int = 3, seed: int = 0, processes: Sequence[int] = (1, 2)) -> list[dict]:
+    """One row per method with a shipped ``category`` model and per number of ``processes``
+    predicting at once, each with its own loaded model and every cloud ``repeats`` times: median
+    latency (ms), throughput (predictions per second of them all), peak memory of one predict
+    process (MiB)."""
     from ..methods.registry import shipped_models
 
     clouds = _clouds(category, num_scans, num_points, seed)
-    return [_measure(method, category, "shipped", clouds, category, repeats)
-            for method, model_category, _ in shipped_models() if model_category == category]
+    rows = []
+    for method, model_category, _ in shipped_models():
+        if model_category == category:
+            peak = _peak_rss_mib(method, category, category)
+            rows += [{"method": method, "model": "shipped", "category": category, "num_points": num_points,
+                      "processes": n, **_throughput(method, category, clouds, repeats, n), "peak_rss_mib": peak}
+                     for n in processes]
+    return rows
 
 
-def _measure(method: str, model: str, kind: str, clouds: list[np.ndarray], category: str, repeats: int) -> dict:
-    """The bench row of one method's model (a category name or a checkpoint path)."""
+def _timed_predictions(method: str, model: str, clouds: list[np.ndarray], repeats: int,
+                       barrier=None) -> tuple[float, float, list[float]]:
+    """(start, end: :func:`time.monotonic`, each prediction's latency, s) of predicting every
+    cloud ``repeats`` times with the model loaded and warmed up (compiled kernels, caches);
+    ``barrier``: waited on once warm, so that processes measured together start together."""
     from ..methods.registry import load_model
 
     estimator = load_model(method, model)
-    estimator.predict(clouds[0])  # warm-up: compiled kernels, caches
+    estimator.predict(clouds[0])
+    if barrier is not None:
+        barrier.wait()
     latencies = []
-    start = time.perf_counter()
+    start = time.monotonic()
     for _ in range(repeats):
         for cloud in clouds:
-            t0 = time.perf_counter()
+            t0 = time.monotonic()
             estimator.predict(cloud)
-            latencies.append(time.perf_counter() - t0)
-    wall = time.perf_counter() - start
-    return {
-        "method": method,
-        "model": kind,
-        "category": category,
-        "num_points": int(clouds[0].shape[0]),
-        "predictions": len(latencies),
-        "median_ms": 1e3 * float(np.median(latencies)),
-        "per_second": len(latencies) / wall,
-        "peak_rss_mib": _peak_rss_mib(method, category, model),
-    }
+            latencies.append(time.monotonic() - t0)
+    return start, time.monotonic(), latencies
+
+
+def _worker(method: str, model: str, clouds: list[np.ndarray], repeats: int, barrier, results) -> None:
+    try:
+        results.put(_timed_predictions(method, model, clouds, repeats, barrier))
+    except BaseException as error:  # the parent raises it: a worker has no one to tell
+        barrier.abort()
+        results.put(f"{type(error).__name__}: {error}")
+
+
+def _throughput(method: str, model: str, clouds: list[np.ndarray], repeats: int, processes: int) -> dict:
+    """{"predictions", "median_ms", "per_second"} of ``processes`` processes (spawned, each with
+    its own model; 1: this process) predicting at once (:func:`_timed_predictions`); the time
+    runs from the first one's start to the last one's end."""
+    if processes == 1:
+        timed = [_timed_predictions(method, model, clouds, repeats)]
+    else:
+        # Spawned, not forked: a forked torch or OpenMP runtime may hang in the child.
+        ctx = multiprocessing.get_context("spawn")
+        barrier, results = ctx.Barrier(processes), ctx.Queue()
+        workers = [ctx.Process(target=_worker, args=(method, model, clouds, repeats, barrier, results))
+                   for _ in range(processes)]
+        for worker in workers:
+            worker.start()
+        try:
+            timed = [results.get(timeout=_WORKER_TIMEOUT_S) for _ in workers]
+        except queue.Empty:
+            for worker in workers:
+                worker.kill()
+            raise RuntimeError(f"{method} bench worker gave no result in {_WORKER_TIMEOUT_S} s") from None
+        for worker in workers:
+            worker.join()
+        failed = [t for t in timed if isinstance(t, str)]
+        if failed:
+            raise RuntimeError(f"{method} bench worker failed: {failed[0]}")
+    latencies = [lat for *_, lats in timed for lat in lats]
+    wall = max(end for _, end, _ in timed) - min(start for start, _, _ in timed)
+    return {"predictions": len(latencies), "median_ms": 1e3 * float(np.median(latencies)),
+            "per_second": len(latencies) / wall}
 
 
 def format_predict_table(rows: list[dict]) -> str:
-    """Markdown: one line per method, and each method's speed as a ratio against the slowest."""
-    slowest = min(r["per_second"] for r in rows) if rows else 1.0
-    lines = ["| method | model | category | points | median latency ms | predictions/s | x slowest "
-             "| peak memory MiB |", "|---|---|---|---|---|---|---|---|"]
+    """Markdown: one line per method and number of processes, each method's throughput as a
+    ratio against the slowest at as many processes."""
+    slowest = {}
     for r in rows:
-        lines.append(f"| {r['method']} | {r['model']} | {r['category']} | {r['num_points']} | {r['median_ms']:.1f} "
-                     f"| {r['per_second']:.1f} | {r['per_second'] / slowest:.1f} | {r['peak_rss_mib']:.0f} |")
+        slowest[r["processes"]] = min(slowest.get(r["processes"], np.inf), r["per_second"])
+    lines = ["| method | model | category | points | processes | median latency ms | predictions/s "
+             "| x slowest | peak memory MiB |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['method']} | {r['model']} | {r['category']} | {r['num_points']} | {r['processes']} "
+                     f"| {r['median_ms']:.1f} | {r['per_second']:.1f} | {r['per_second'] / slowest[r['processes']]:.1f} "
+                     f"| {r['peak_rss_mib']:.0f} |")
     return "\n".join(lines)

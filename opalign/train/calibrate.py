@@ -486,29 +486,45 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     at the parts output where it kept those. Where the category's states are never negative a
     negative state flips the direction with it (SPEC section 1: a positive state opens the part).
     """
+    parts = _assembled_parts(cal, category, obs)
+    _, R, t, _, labels = parts
+    return [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)], \
+        _assembled_joints(parts, category, obs), labels
+
+
+def _assembled_parts(cal: NetCalibration, category: Category, obs: Observation) -> tuple:
+    """The parts of :func:`assemble`: (the observation's one-mode calibration, R (P, 3, 3), t (P, 3),
+    the search's result or None, labels (n,)); what its joints are read from, and not read from
+    the joints' sources."""
     cal, R, t, fit = posed_parts(cal, category, obs)
     labels = np.argsort(cal.net_labels)[obs.estimate.labels]
     template = cal.template
-    searched = template is not None and template.use_poses
-    if searched:
+    found = None
+    if template is not None and template.use_poses:
         found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root, fit,
                                  obs.norm.scale)
         R, t = found.R, found.t
     if template is not None and template.use_labels:
-        labels = found.labels if searched else part_labels(
+        labels = found.labels if found is not None else part_labels(
             posed_sqdist(template, category, R, t, obs.sample, obs.norm.scale),
             template.search_setup(category)[1], template.label_bias)
-    parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
+    return cal, R, t, found, labels
+
+
+def _assembled_joints(parts: tuple, category: Category, obs: Observation) -> list[JointEstimate]:
+    """The joints of :func:`assemble` from its :func:`_assembled_parts`: the search's, or each from
+    its calibrated source."""
+    cal, R, t, found, _ = parts
     joints = []
     for k, spec in enumerate(category.joints):
-        if searched:
+        if found is not None:
             pivot, direction, state = found.pivots[k], found.directions[k], float(found.states[k])
         else:
             pivot, direction, state = _network_joint(cal, k, spec, obs, R, t)
         if spec.state_range[0] >= 0 and state < 0:
             direction, state = -direction, -state
         joints.append(JointEstimate(spec.parent, spec.child, spec.type, pivot, _unit(direction), state))
-    return parts, joints, labels
+    return joints
 
 
 def _nominal_sign(directions: np.ndarray, nominal: Sequence[float]) -> np.ndarray:
@@ -920,7 +936,7 @@ def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, s
 def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
                   on_scan: Callable[[], None] | None = None, second_mode: bool = True,
                   frames: bool = True, template: bool = True, units_tried: Sequence[str] = UNITS,
-                  cell_shares: Sequence[float] = CELL_SHARES) -> NetCalibration:
+                  cell_shares: Sequence[float] = CELL_SHARES, deadline: float | None = None) -> NetCalibration:
     """Calibrate a trained network on training scans with GT (the module docstring's steps).
 
     scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
@@ -930,6 +946,9 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     articulation search's part template (all three False: the paper's calibration), built in
     each of ``units_tried`` (:data:`opalign.train.template.UNITS`) at each of ``cell_shares``
     (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent.
+    ``deadline``: the :func:`time.monotonic` time by which the template's builds must end (a
+    training run's time budget): a build after the first is tried only where the longest one
+    so far would end before it, and a warning says how many were left out (None: all of them).
     """
     cat = get_category(category)
     if not scans:
@@ -999,16 +1018,40 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
             _fit_frames(trial, cat, observations, labels_gt, R_gt, fold, templates, frames, modes)
             return trial
 
-        calibration = _best_template([fitted(calibration, modes, units, share) for units in units_tried
-                                      for share in cell_shares])
+        builds = [(units, share) for units in units_tried for share in cell_shares]
+        total, longest = len(builds) + (len(seconds) > 1), [0.0]
+
+        def timed(*args) -> NetCalibration | None:
+            # The build, or None where the longest so far would not end before the deadline.
+            began = time.monotonic()
+            if longest[0] and deadline is not None and began + longest[0] > deadline:
+                return None
+            trial = fitted(*args)
+            longest[0] = max(longest[0], time.monotonic() - began)
+            return trial
+
+        trials = []
+        for units, share in builds:
+            trial = timed(calibration, modes, units, share)
+            if trial is None:
+                break
+            trials.append(trial)
+        calibration = _best_template(trials)
+        tried = len(trials)
         if len(seconds) > 1:
             # The views' second mode, with the template built the chosen way.
-            calibration = _better_second_mode(calibration, fitted(*seconds[1], calibration.template.units,
-                                                                  calibration.template.cell_share))
+            trial = timed(*seconds[1], calibration.template.units, calibration.template.cell_share)
+            if trial is not None:
+                calibration, tried = _better_second_mode(calibration, trial), tried + 1
+        if tried < total:
+            warnings.warn(f"calibration: the time budget left room for {tried} of the part template's {total} "
+                          f"builds; a longer time limit tries them all", RuntimeWarning, stacklevel=2)
     elif cross_validated:
         _fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames, modes)
 
-    # Score both axis sources on the training scans with the frames just fitted.
+    # Score both axis sources on the training scans with the frames just fitted (the parts, and the
+    # search where it is kept, do not depend on them).
+    assembled = [_assembled_parts(calibration, cat, o) for o in observations]
     for k in range(J):
         spec = cat.joints[k]
         found = [_find_net_joint(o.estimate, net_labels[spec.parent], net_labels[spec.child])
@@ -1018,8 +1061,8 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         medians = []
         for candidate in candidates:
             calibration.joint_source[k] = candidate
-            errs = [direction_error_deg(assemble(calibration, cat, o)[1][k].direction, s.gt.joint_directions[k])
-                    for o, s in zip(observations, scans)]
+            errs = [direction_error_deg(_assembled_joints(posed, cat, o)[k].direction, s.gt.joint_directions[k])
+                    for posed, o, s in zip(assembled, observations, scans)]
             medians.append(float(np.median(errs)))
         best = int(np.argmin(medians))
         calibration.joint_source[k], calibration.direction_error_deg[k] = candidates[best], medians[best]

@@ -300,8 +300,11 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
             if progress is not None:
                 progress("calibrate", done[0], len(data.calibration), {})
 
+        # The budget's end, less the model's writing: the calibration leaves out the part
+        # template's builds that would run past it.
+        deadline = None if config.time_limit_s is None else start + config.time_limit_s - _CALIBRATION_S_FIXED
         calibration = calibrate_net(net, data.calibration, config.category, config.num_points, PREDICT_SEED,
-                                    on_scan=tick)
+                                    on_scan=tick, deadline=deadline)
         calibrate_s = time.monotonic() - t0
     if world > 1:
         dist.barrier()

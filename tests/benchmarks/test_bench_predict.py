@@ -4,6 +4,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from opalign.benchmarks.predict import format_predict_table, run_predict_bench
 
@@ -15,11 +16,11 @@ def test_predict_bench_measures_both_methods_in_one_run():
     ballast = np.ones(3 << 26)
     rows = run_predict_bench(num_scans=2, repeats=1)
     del ballast
-    by_method = {r["method"]: r for r in rows}
-    assert set(by_method) == {"icp", "opalign"}
-    assert by_method["icp"]["model"] == by_method["opalign"]["model"] == "shipped"
+    assert [(r["method"], r["processes"]) for r in rows] == [(m, n) for m in ("icp", "opalign") for n in (1, 2)]
     for r in rows:
-        assert r["predictions"] == 2 and r["num_points"] == 1024 and r["category"] == "suitcase"
+        assert r["model"] == "shipped" and r["num_points"] == 1024 and r["category"] == "suitcase"
+        # Each process predicts both clouds once.
+        assert r["predictions"] == 2 * r["processes"]
         for key in ("median_ms", "per_second", "peak_rss_mib"):
             assert math.isfinite(r[key]) and r[key] > 0, key
         # A whole predict process holds at least the interpreter, numpy and torch, and less
@@ -27,8 +28,21 @@ def test_predict_bench_measures_both_methods_in_one_run():
         assert 50 < r["peak_rss_mib"] < 1400
     table = format_predict_table(rows).splitlines()
     assert table[0].split("|")[1:-1] == [
-        " method ", " model ", " category ", " points ", " median latency ms ", " predictions/s ",
+        " method ", " model ", " category ", " points ", " processes ", " median latency ms ", " predictions/s ",
         " x slowest ", " peak memory MiB "]
     assert len(table) == 2 + len(rows)
-    slowest = min(rows, key=lambda r: r["per_second"])
-    assert table[2 + rows.index(slowest)].split("|")[7].strip() == "1.0"
+    for n in (1, 2):
+        # The ratio is against the slowest method at as many processes.
+        at_n = [r for r in rows if r["processes"] == n]
+        slowest = min(at_n, key=lambda r: r["per_second"])
+        assert table[2 + rows.index(slowest)].split("|")[8].strip() == "1.0"
+        other = max(at_n, key=lambda r: r["per_second"])
+        ratio = float(table[2 + rows.index(other)].split("|")[8])
+        assert ratio == pytest.approx(other["per_second"] / slowest["per_second"], abs=0.05)
+
+
+def test_a_worker_that_fails_is_reported_not_waited_for():
+    from opalign.benchmarks.predict import _throughput
+
+    with pytest.raises(RuntimeError, match="bench worker failed: .*no-such-category"):
+        _throughput("opalign", "no-such-category", [np.zeros((16, 3))], 1, 2)

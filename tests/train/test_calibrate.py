@@ -7,6 +7,7 @@ the scan frame on scans it has not seen.
 """
 
 import dataclasses
+import warnings
 from types import SimpleNamespace
 
 import numpy as np
@@ -21,6 +22,7 @@ from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, ST
                                      _mode_features, _num_mode_features, _turn_classifier, assemble, calibrate_net,
                                      observe)
 from opalign.train.modes import fit_classifier, grouped_folds
+from opalign.train.template import CELL_SHARES
 from opalign.train.views import nearest_view_deg
 from opalign.train.turns import TURN_FEATURES
 from opalign.train.config import TrainConfig
@@ -471,3 +473,30 @@ def test_a_search_setting_is_kept_where_it_lowers_the_rotation_error_by_the_gain
     assert value == kept
     assert error == (10.0 if kept == 0.0 else errors[kept])
     assert tried is chosen if kept == 0.0 else all(found[0].R == kept for _, found in tried)
+
+
+@pytest.mark.parametrize("budget, builds", [(None, 8), (35.0, 3), (0.0, 1)])
+def test_the_template_builds_stop_where_the_longest_so_far_would_pass_the_deadline(
+        laptop_train_30, monkeypatch, budget, builds):
+    from opalign.train import calibrate
+
+    # Each build's cross-validation takes 10 s of a clock that moves only there, and scores
+    # each build alike, so that the first of those tried is kept.
+    clock = [100.0]
+
+    def fit_frames(trial, *args):
+        clock[0] += 10.0
+        trial.template.cross_validated = {"chosen": [0.5, 10.0]}
+
+    monkeypatch.setattr(calibrate, "_fit_frames", fit_frames)
+    monkeypatch.setattr(calibrate, "time", SimpleNamespace(monotonic=lambda: clock[0], perf_counter=lambda: 0.0))
+    net, train, _, _ = taught_stand_in(laptop_train_30)
+    deadline = None if budget is None else clock[0] + budget
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False, deadline=deadline)
+    assert len(cal.template.cross_validated["trials"]) == builds
+    assert (cal.template.units, cal.template.cell_share) == ("metres", CELL_SHARES[0])
+    cut = [str(w.message) for w in caught if "time budget" in str(w.message)]
+    assert cut == ([] if builds == 8 else [f"calibration: the time budget left room for {builds} of the part "
+                                           f"template's 8 builds; a longer time limit tries them all"])
