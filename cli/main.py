@@ -261,8 +261,9 @@ def bench(what, repeats):
     """Speed and memory report, as ratios against peers measured in the same run.
 
     kernels: the Numba kernels against scipy cKDTree, Open3D and torch.cdist on the same data;
-    predict: latency, throughput and peak memory of each method's shipped suitcase model on
-    1024-point clouds; generate: synthetic scans written per second with 2 workers.
+    predict: latency, throughput (in one process, and in 2 at once) and peak memory of each
+    method's shipped suitcase model on 1024-point clouds; generate: synthetic scans written per
+    second with 2 workers.
     """
     if what in ("all", "kernels"):
         from opalign.benchmarks.kernels import format_kernel_table, run_kernel_bench

@@ -52,10 +52,12 @@ from .template import CROSS_VALIDATED
 
 Progress = Callable[[str, int, int, dict], None]
 
-# Seconds the calibration takes per scan, with room for a busy CPU: the time budget keeps this
-# much back for it. A prediction and the part template's eight builds, each cross-validated
-# (opalign.train.calibrate): 0.5 to 1.7 s per scan on one core of this CPU.
-_CALIBRATION_S_PER_SCAN = 2.0
+# Seconds per calibration scan that the time budget keeps back for the calibration: a prediction
+# and the part template's eight builds, each cross-validated (opalign.train.calibrate), took 1.7
+# to 5.0 s per scan on one core of the 2-core machine (the suitcase's 874 s to the basket's 2,480
+# for 500 scans). Where they take longer, the calibration leaves out the builds that would pass
+# the budget's end (its deadline).
+_CALIBRATION_S_PER_SCAN = 3.0
 _CALIBRATION_S_FIXED = 10.0
 
 
