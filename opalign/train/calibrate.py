@@ -486,16 +486,16 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     at the parts output where it kept those. Where the category's states are never negative a
     negative state flips the direction with it (SPEC section 1: a positive state opens the part).
     """
-    parts = _assembled_parts(cal, category, obs)
-    _, R, t, _, labels = parts
-    return [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)], \
-        _assembled_joints(parts, category, obs), labels
+    assembled = _assembled_parts(cal, category, obs)
+    _, R, t, _, labels = assembled
+    parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
+    return parts, _assembled_joints(assembled, category, obs), labels
 
 
 def _assembled_parts(cal: NetCalibration, category: Category, obs: Observation) -> tuple:
-    """The parts of :func:`assemble`: (the observation's one-mode calibration, R (P, 3, 3), t (P, 3),
-    the search's result or None, labels (n,)); what its joints are read from, and not read from
-    the joints' sources."""
+    """The parts of :func:`assemble`, which its joints are read from and which do not depend on
+    the joints' sources: (the observation's one-mode calibration, R (P, 3, 3), t (P, 3), the
+    search's result or None, labels (n,))."""
     cal, R, t, fit = posed_parts(cal, category, obs)
     labels = np.argsort(cal.net_labels)[obs.estimate.labels]
     template = cal.template
@@ -511,10 +511,10 @@ def _assembled_parts(cal: NetCalibration, category: Category, obs: Observation) 
     return cal, R, t, found, labels
 
 
-def _assembled_joints(parts: tuple, category: Category, obs: Observation) -> list[JointEstimate]:
+def _assembled_joints(assembled: tuple, category: Category, obs: Observation) -> list[JointEstimate]:
     """The joints of :func:`assemble` from its :func:`_assembled_parts`: the search's, or each from
     its calibrated source."""
-    cal, R, t, found, _ = parts
+    cal, R, t, found, _ = assembled
     joints = []
     for k, spec in enumerate(category.joints):
         if found is not None:
@@ -716,6 +716,22 @@ def _fit_search_setting(cat: Category, observations, R_gt: np.ndarray, labels_gt
     return best
 
 
+@dataclass
+class _SnappedFrame:
+    """One of a scan's snapped object frames in :func:`_fit_frames`: R (P, 3, 3), t (P, 3); the
+    view prior's candidate turns (T, 3, 3) and their scores (T,); where the template chooses
+    among them too, each turn's cost (T,) and features (T, F) and the template's fits by turn
+    (:func:`_turn_costs`), else None, None and {}."""
+
+    R: np.ndarray
+    t: np.ndarray
+    turns: np.ndarray
+    scores: np.ndarray
+    costs: np.ndarray | None = None
+    features: np.ndarray | None = None
+    fits: dict = dataclasses.field(default_factory=dict)
+
+
 def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt: np.ndarray, fold: np.ndarray,
                 templates: dict | None, frames: bool, modes: np.ndarray | None = None) -> None:
     """Fit ``cal``'s object frame corrections (the box frame, the view prior) and its template's
@@ -766,20 +782,19 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
             found = []
             for R, t in _snapped_frames(mode, obs, box, most):
                 turns, scores = ViewPrior(R_gt[fold != fold[i], 0]).candidates(R[0])
-                found.append([R, t, turns, scores, None, None, {}])
-            if template is not None and sum(len(entry[2]) for entry in found) > 1:
-                for entry in found:
-                    R, t, turns, scores = entry[:4]
-                    cost_of, entry[6] = _turn_costs(template, cat, R, t, obs)
-                    entry[4] = cost_of(turns)
-                    entry[5] = _turn_features(R, t, obs)(turns, scores, entry[4])
+                found.append(_SnappedFrame(R, t, turns, scores))
+            if template is not None and sum(len(snap.turns) for snap in found) > 1:
+                for snap in found:
+                    cost_of, snap.fits = _turn_costs(template, cat, snap.R, snap.t, obs)
+                    snap.costs = cost_of(snap.turns)
+                    snap.features = _turn_features(snap.R, snap.t, obs)(snap.turns, snap.scores, snap.costs)
                 for sides in range(1, most + 1):
                     used = found[:sides]
-                    if sum(len(entry[2]) for entry in used) > 1:
-                        errors = np.concatenate([rotation_error_deg(R[0] @ turns, R_gt[i, 0])
-                                                 for R, _, turns, *_ in used])
+                    if sum(len(snap.turns) for snap in used) > 1:
+                        errors = np.concatenate([rotation_error_deg(snap.R[0] @ snap.turns, R_gt[i, 0])
+                                                 for snap in used])
                         right = int(np.argmin(errors)) if errors.min() < RIGHT_TURN_DEG else -1
-                        candidates[box, sides][i] = np.concatenate([entry[5] for entry in used]), right
+                        candidates[box, sides][i] = np.concatenate([snap.features for snap in used]), right
             snapped[i][box] = found
     folds = np.unique(fold)
     classifiers = {(box, kind, sides): {k: _turn_classifier(candidates[box, sides], np.flatnonzero(fold != k), kind)
@@ -800,12 +815,12 @@ def _fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_g
                 frame, turn = 0, np.eye(3)
             else:
                 # The choice among every used frame's candidates together (features None: one candidate).
-                scores = np.concatenate([entry[3] for entry in used])
-                costs = None if used[0][4] is None else np.concatenate([entry[4] for entry in used])
-                features = None if used[0][5] is None else np.concatenate([entry[5] for entry in used])
-                frame, j = block_of([len(entry[2]) for entry in used], prior.choose(scores, costs, features))
-                turn = used[frame][2][j]
-            R, t, *_, fits = used[frame]
+                scores = np.concatenate([snap.scores for snap in used])
+                costs = None if used[0].costs is None else np.concatenate([snap.costs for snap in used])
+                features = None if used[0].features is None else np.concatenate([snap.features for snap in used])
+                frame, j = block_of([len(snap.turns) for snap in used], prior.choose(scores, costs, features))
+                turn = used[frame].turns[j]
+            R, t, fits = used[frame].R, used[frame].t, used[frame].fits
             key = (box, frame, turn.tobytes())
             if key not in scored:
                 R_w = R @ turn
@@ -1019,15 +1034,16 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
             return trial
 
         builds = [(units, share) for units in units_tried for share in cell_shares]
-        total, longest = len(builds) + (len(seconds) > 1), [0.0]
+        total, longest = len(builds) + (len(seconds) > 1), None
 
         def timed(*args) -> NetCalibration | None:
             # The build, or None where the longest so far would not end before the deadline.
+            nonlocal longest
             began = time.monotonic()
-            if longest[0] and deadline is not None and began + longest[0] > deadline:
+            if longest is not None and deadline is not None and began + longest > deadline:
                 return None
             trial = fitted(*args)
-            longest[0] = max(longest[0], time.monotonic() - began)
+            longest = max(longest or 0.0, time.monotonic() - began)
             return trial
 
         trials = []
