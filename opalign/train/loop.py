@@ -308,8 +308,8 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
         calibration = calibrate_net(net, data.calibration, config.category, config.num_points, PREDICT_SEED,
                                     on_scan=tick, deadline=deadline)
         calibrate_s = time.monotonic() - t0
-    if world > 1:
-        dist.barrier()
+    # The other ranks do not wait for rank 0's calibration at a barrier: it may outlast the process
+    # group's timeout (gloo's 30 minutes, NCCL's 10; the eyeglasses' took 39 minutes on one core).
     seconds = {"data": data_s, "train": train_s, "calibrate": calibrate_s,
                "total": time.monotonic() - start, "before_resume": elapsed_before}
     return TrainResult(config, net, calibration, history, step, stopped_early, seconds, data.source, rank, world)
