@@ -15,12 +15,13 @@ from ..errors import BadInputError, check_fields
 from ..nn import NetConfig
 from .losses import LossConfig
 
-#: Steps of a default run. Measured on the 2-core machine (batch 16, 1024 points, torch's 2
-#: threads): 0.46-0.54 s a step with the paper's network, 0.66 s with the default recipe's
-#: (800 suitcase steps in 527 s, the other core free), so 4,000 steps need about 44 minutes,
-#: beside about 40 s of data generation (500 scans, 2 processes) and 10-60 s of calibration.
-#: ``time_limit_s`` ends the loop early when it would overrun (near step 3,550 at that rate;
-#: about 1 s a step when other jobs share the cores) so the run still fits its 45 minutes.
+#: Steps of a default run, the most it takes. Measured on the 2-core machine (batch 16, 1024
+#: points, torch's 2 threads): 0.46-0.54 s a step with the paper's network, 0.66 s with the
+#: default recipe's (800 suitcase steps in 527 s, the other core free), 0.70-0.90 s on a machine
+#: half as fast. ``time_limit_s`` ends the loop early where it would overrun, keeping back time
+#: for the calibration (3 s per calibration scan, :mod:`opalign.train.loop`), whose deadline is
+#: the budget's end, so the run fits its 45 minutes: the default eyeglasses run took 39 min 23 s
+#: (data 34 s, 1,089 steps in 854 s, calibration 1,469 s with 5 of its 9 template builds).
 DEFAULT_ITERATIONS = 4000
 
 #: The default recipe's three departures from the paper, each measured with
@@ -71,7 +72,7 @@ class TrainConfig:
                      with GT); by default all of the generated ones: the turn classifier and
                      the template fit better on more (the safe's 200 test scans 27.9 -> 25.2
                      degrees, the drawer's 9.3 -> 8.7, calibrated on 500 rather than 200), at
-                     0.4 to 1.6 s per scan on one core.
+                     1.7 to 5.0 s per scan on one core (:data:`DEFAULT_ITERATIONS`).
     net / loss:      overrides of :class:`opalign.nn.NetConfig` and
                      :class:`opalign.train.LossConfig` fields (plain JSON values); by default
                      the recipe's (:data:`RECIPE_NET`, :data:`RECIPE_LOSS`); ``{}`` trains with
