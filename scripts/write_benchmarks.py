@@ -47,11 +47,11 @@ Median of 30 runs; ratio = peer time / opalign time (above 1: opalign is faster)
 ## Prediction (`opalign bench predict`)
 
 The shipped suitcase models, 1024-point clouds of 10 generated test scans x 3, model loaded,
-one method after the other: in one process (one prediction after another, each on one core),
-then in 2 processes at once (the 2 cores of the design's budget), each with its own model and every cloud (throughput over
-them all, from the first one's start to the last one's end); "x slowest" is against the
-slowest method at as many processes. Peak memory is that of a whole `opalign predict` process
-on the sample scan.
+one method after the other: in one process (one prediction after another, on one core), then
+in 2 processes at once (the 2 cores of the design's budget), each with its own model and every
+cloud (throughput over them all, from the first one's start to the last one's end); "x slowest"
+is against the slowest method at as many processes. Peak memory is that of a whole `opalign
+predict` process on the sample scan.
 
 {predict}
 

@@ -2,10 +2,11 @@
 
 Throughput is measured with the model loaded (what a robot loop sees): the same 1024-point
 clouds of generated test scans go to each method in turn, in one process (the latency of one
-prediction after another) and in as many processes at once as there are cores to use (what a
-machine predicting for several cameras, or a folder of scans, gets from them). Peak memory is that of a whole
-``opalign predict`` process on the shipped sample scan (the resident set at its peak,
-interpreter and libraries included), read from the child's resource usage.
+prediction after another) and, by default, in 2 processes at once, one per core of the design's
+budget (what a machine predicting for two cameras, or a folder of scans split in two, gets from
+them). Peak memory is that of a whole ``opalign predict`` process on the shipped sample scan
+(the resident set at its peak, interpreter and libraries included), read from the child's
+resource usage.
 
 Each method's shipped model of the category is used.
 """
