@@ -3,6 +3,7 @@
     .venv/bin/python scripts/train_models.py [--categories laptop,...] [--work build/opalign_models]
                                              [--iterations N] [--test-scans 100] [--force]
                                              [--loss JSON] [--net JSON] [--recalibrate]
+                                             [--correct-states]
 
 Per category: generate the training scans in memory (seed 0), train, calibrate (the only GT
 use), score on a generated test split, then copy the model to
@@ -11,7 +12,9 @@ iterations, wall time, test-split figures). Resumable: a category whose model an
 in the package is skipped (unless --force), and an interrupted one continues from its training
 state in the work folder. Progress goes to <work>/train_models.log. ``--recalibrate`` trains
 nothing: it calibrates the shipped categories' models (kept in the work folder) again with this
-version's calibration and scores them again.
+version's calibration and scores them again. ``--correct-states`` refits only the calibration's
+last step, the state correction (:mod:`opalign.train.states`), on the same training scans, the
+rest of the shipped calibration kept, and scores the models again.
 
 The run has no time budget (``time_limit_s=None``): every category trains its full default
 length, which changes nothing but the length; the record holds the wall time it took.
@@ -119,6 +122,31 @@ def recalibrate_category(category: str, args, log: logging.Logger) -> dict:
     return score_and_ship(category, model, calibration, record, args)
 
 
+def correct_states_category(category: str, args, log: logging.Logger) -> dict:
+    """Fit the state correction of the work folder's trained and calibrated model again (the rest
+    of its calibration kept) on its training scans, regenerated from its config; score and ship it."""
+    from opalign.methods.opalign import OPAlignMethod
+    from opalign.train.calibrate import fit_state_correction
+    from opalign.train.config import TrainConfig
+    from opalign.train.loop import PREDICT_SEED, load_training_set
+
+    model = Path(args.work) / f"{category}.pt"
+    record = json.loads((Path(args.out) / f"{category}.json").read_text())
+    method = OPAlignMethod.load(str(model))
+    config = TrainConfig.from_dict(method.record_["config"])
+    data = load_training_set(config, workers=2)
+    start = time.perf_counter()
+    calibration = fit_state_correction(method.net_, method.calibration_, data.calibration, category,
+                                       config.num_points, PREDICT_SEED)
+    method.calibration_ = calibration
+    method.save(str(model))
+    seconds = time.perf_counter() - start
+    log.info("%s: state correction fitted in %.0f s: %s", category, seconds, calibration.state_correction)
+    record["states_corrected"] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv]),
+                                  "fit_s": round(seconds, 1)}
+    return score_and_ship(category, model, calibration, record, args)
+
+
 def score_and_ship(category: str, model: Path, calibration, record: dict, args) -> dict:
     """Score ``model`` on the generated test split, then copy it and its record (``record`` plus
     the figures) into the package, each atomically."""
@@ -157,6 +185,8 @@ def main() -> None:
     parser.add_argument("--force", action="store_true", help="retrain categories already shipped")
     parser.add_argument("--recalibrate", action="store_true",
                         help="calibrate and score the shipped categories' trained models again, no training")
+    parser.add_argument("--correct-states", action="store_true",
+                        help="fit the shipped categories' state corrections again, the rest of their calibration kept")
     parser.add_argument("--loss", help="JSON object of LossConfig fields, merged into the default recipe's")
     parser.add_argument("--net", help="JSON object of NetConfig fields, merged into the default recipe's")
     parser.add_argument("--out", default=str(OUT), help="where the models go (default: inside the package)")
@@ -172,9 +202,9 @@ def main() -> None:
             parser.error(f"unknown category {category!r}")
         out = Path(args.out)
         shipped = (out / f"{category}.pt").exists() and (out / f"{category}.json").exists()
-        if args.recalibrate:
+        if args.recalibrate or args.correct_states:
             if shipped:
-                recalibrate_category(category, args, log)
+                (recalibrate_category if args.recalibrate else correct_states_category)(category, args, log)
             continue
         if not args.force and shipped:
             log.info("%s: shipped already, skipped (--force retrains)", category)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import shlex
 import statistics
 import subprocess
@@ -33,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent / "opalign"
 sys.path.insert(0, str(ROOT))
 
-from opalign.categories import CATEGORIES  # noqa: E402
+from opalign.categories import CATEGORIES, PRISMATIC, get_category  # noqa: E402
 from opalign.eval.runner import format_summary  # noqa: E402
 
 
@@ -213,6 +214,23 @@ def frames_table() -> list[str]:
     return lines
 
 
+def states_table() -> list[str]:
+    """Each shipped model's state correction, from its record."""
+    lines = ["| category | per joint: used, slope, offset (deg, or mm for a prismatic joint), mean part error "
+             "without / with it (rotation deg, or translation mm) |", "|---|---|"]
+    for category, c in _shipped_records("calibration_state_correction"):
+        cells = []
+        for spec, use, slope, offset, (before, after) in zip(get_category(category).joints, c["use"], c["slope"],
+                                                              c["offset"], c["cross_validated"]):
+            mm = spec.type == PRISMATIC
+            scale = 1000.0 if mm else 1.0
+            offset = f"{offset * 1000:.1f} mm" if mm else f"{math.degrees(offset):.1f} deg"
+            cells.append(f"{'used' if use else 'not used'}, {slope:.3f}, {offset}, "
+                         f"{before * scale:.2f} / {after * scale:.2f}")
+        lines.append(f"| {category} | {'; '.join(cells)} |")
+    return lines
+
+
 def _best(figures: dict, named) -> float:
     """The least of the figures whose way's name ``named(name)`` says; NaN where none is."""
     return min((v for k, v in figures.items() if named(k)), default=float("nan"))
@@ -269,7 +287,18 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "vary go); a build is kept over simpler ones where its mean IoU (points) less its "
                   "rotation error (degrees) is higher by 1. "
                   "The figures are those cross-validated means (training scans, not the test split).", "",
-                  *template_table(), ""]
+                  *template_table(), "",
+                  "## The calibration's state correction", "",
+                  "The states the articulation search finds regress toward the middle of their range "
+                  "(its template is pooled over instances). Each opalign model's calibration fits, per "
+                  "joint, the line from the states predict outputs to the training scans' GT states "
+                  "(signed like the predicted direction), each scan searched with a template built "
+                  "without its fold, and predict moves each child part about its joint's axis by what "
+                  "the line adds, where that lowers the mean part rotation error by 0.25 degrees (a "
+                  "prismatic joint's: the mean part translation error, by 1 mm), five-fold and grouped by object instance, each fold corrected by the other folds' "
+                  "lines (docs/concepts.md). A category without the row was calibrated before the "
+                  "correction.", "",
+                  *states_table(), ""]
     if ablation:
         lines += [f"## Ablation (the paper's Table 4) on {args.ablation}", "",
                   f"Each row trains {args.ablation_iterations} steps with the shipped {args.ablation} "

@@ -50,3 +50,13 @@ def test_the_ablation_is_carried_over_once_with_its_commands():
 
 def test_no_ablation_section_carries_nothing():
     assert _script().carried_ablation("# Results\n\n## opalign\n\ntable\n") == []
+
+
+def test_the_state_correction_table_gives_each_joint_in_its_own_units(monkeypatch):
+    script = _script()
+    records = [("laptop", {"use": [True], "slope": [1.1], "offset": [-0.2], "cross_validated": [[4.26, 3.86]]}),
+               ("drawer", {"use": [False], "slope": [1.2], "offset": [-0.025], "cross_validated": [[0.0964, 0.097]]})]
+    monkeypatch.setattr(script, "_shipped_records", lambda key: iter(records))
+    lines = script.states_table()
+    assert lines[2] == "| laptop | used, 1.100, -11.5 deg, 4.26 / 3.86 |"
+    assert lines[3] == "| drawer | not used, 1.200, -25.0 mm, 96.40 / 97.00 |"

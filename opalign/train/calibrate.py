@@ -42,7 +42,12 @@ from training scans with GT, what the paper's evaluation fixes:
   into a sharper template where the scale follows the size), and of the cells that several
   shares of the training scans put points in (:data:`opalign.train.template.CELL_SHARES`); a
   more elaborate build is kept where its cross-validated figures are better
-  (:data:`MIN_TEMPLATE_GAIN`).
+  (:data:`MIN_TEMPLATE_GAIN`);
+- last, the state correction (:mod:`opalign.train.states`): per joint, the line from the
+  states predict outputs to the training scans' GT states, which undoes the search's pull
+  toward the middle of the range, each joint's kept where cross-validation says it lowers the
+  mean part rotation error (by :data:`MIN_STATE_CORRECTION_GAIN_DEG`; a prismatic joint's, the
+  mean part translation error).
 
 This module (called by the training loop's last step) is the only reader of training GT.
 :func:`observe` and :func:`assemble` are the predict path; calibration runs the same code, so
@@ -78,6 +83,7 @@ from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_art
                        posed_sqdist)
 from .boxframe import face_frames, surface_normals
 from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
+from .states import StateCorrection, fit_lines
 from .views import TEMPLATE_WEIGHTS, ViewPrior, block_of, nearest_view_deg, views_from_list
 
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
@@ -118,6 +124,12 @@ STATE_PRIORS = (0.0, 0.003, 0.01, 0.03)
 #: Gain (IoU percentage points less rotation degrees, cross-validated) that keeps a template
 #: built in a more elaborate way (:func:`_best_template`).
 MIN_TEMPLATE_GAIN = 1.0
+#: Cross-validated drop of the mean part rotation error (degrees; for a prismatic joint, of the
+#: mean part translation error, metres) that keeps a joint's state correction
+#: (:mod:`opalign.train.states`). Lower than the template's gains: its two numbers per joint are
+#: fitted on every training scan, so a small gain is not noise; the shipped laptop's 500 scans
+#: gave 4.26 -> 3.86 degrees.
+MIN_STATE_CORRECTION_GAIN_DEG, MIN_STATE_CORRECTION_GAIN_M = 0.25, 0.001
 
 
 @dataclass
@@ -239,6 +251,8 @@ class NetCalibration:
     box_frame: whether the object frame is snapped onto the visible faces first.
     frames_cross_validated: the cross-validated mean part rotation error (degrees) of each way
         of correcting the object frame the calibration tried, by name, or None (not tried).
+    state_correction: the line per joint that predict takes its states through
+        (:mod:`opalign.train.states`), or None (not kept, or a model calibrated before it).
     """
 
     parts: Calibration
@@ -252,6 +266,7 @@ class NetCalibration:
     view_prior: ViewPrior | None = None
     box_frame: bool = False
     frames_cross_validated: dict | None = None
+    state_correction: StateCorrection | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -266,6 +281,7 @@ class NetCalibration:
             "view_prior": None if self.view_prior is None else self.view_prior.to_dict(),
             "box_frame": bool(self.box_frame),
             "frames_cross_validated": self.frames_cross_validated,
+            "state_correction": None if self.state_correction is None else self.state_correction.to_dict(),
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
@@ -311,8 +327,10 @@ class NetCalibration:
             figures = None if figures is None else {str(k): float(v) for k, v in figures.items()}
         except (AttributeError, TypeError, ValueError) as err:
             raise BadInputError(f"not a calibration of the opalign method ({err})") from None
+        states = obj.get("state_correction")
+        states = None if states is None else StateCorrection.from_dict(states, J)
         return cls(parts, labels, source, axes, pivots, errors, second, template, views,
-                   bool(obj.get("box_frame", False)), figures)
+                   bool(obj.get("box_frame", False)), figures, states)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -485,11 +503,15 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     part poses and joints where the calibration kept them, and the labels of its template posed
     at the parts output where it kept those. Where the category's states are never negative a
     negative state flips the direction with it (SPEC section 1: a positive state opens the part).
+    A calibration with a state correction last moves each child part as its joint's line says.
     """
     assembled = _assembled_parts(cal, category, obs)
     _, R, t, _, labels = assembled
+    joints = _assembled_joints(assembled, category, obs)
+    if cal.state_correction is not None and cal.state_correction.used:
+        R, t, joints = cal.state_correction.corrected(category, R, t, joints)
     parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
-    return parts, _assembled_joints(assembled, category, obs), labels
+    return parts, joints, labels
 
 
 def _assembled_parts(cal: NetCalibration, category: Category, obs: Observation) -> tuple:
@@ -948,26 +970,10 @@ def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, s
     return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed, units, cell_share)
 
 
-def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
-                  on_scan: Callable[[], None] | None = None, second_mode: bool = True,
-                  frames: bool = True, template: bool = True, units_tried: Sequence[str] = UNITS,
-                  cell_shares: Sequence[float] = CELL_SHARES, deadline: float | None = None) -> NetCalibration:
-    """Calibrate a trained network on training scans with GT (the module docstring's steps).
-
-    scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
-    into the scan's points, its GT); num_points, seed: the predict sampling. ``on_scan`` is
-    called after each scan's prediction. ``second_mode``: look for a second frame mode;
-    ``frames``: fit the object frame's corrections (box frame, view prior); ``template``: fit the
-    articulation search's part template (all three False: the paper's calibration), built in
-    each of ``units_tried`` (:data:`opalign.train.template.UNITS`) at each of ``cell_shares``
-    (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent.
-    ``deadline``: the :func:`time.monotonic` time by which the template's builds must end (a
-    training run's time budget): a build after the first is tried only where the longest one
-    so far would end before it, and a warning says how many were left out (None: all of them).
-    """
-    cat = get_category(category)
-    if not scans:
-        raise BadInputError("the calibration needs at least one training scan with ground truth")
+def _observed(net, scans: Sequence, num_points: int, seed: int, on_scan: Callable[[], None] | None = None
+              ) -> tuple[list, list, np.ndarray]:
+    """(each training scan's :func:`observe`, its sample's GT labels (n,), the scans' GT part
+    rotations (S, P, 3, 3)); ``on_scan`` is called after each scan's prediction."""
     observations, labels_gt = [], []
     for scan in scans:
         obs = observe(net, scan.points, num_points, seed)
@@ -975,7 +981,40 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         labels_gt.append(np.asarray(scan.gt.labels)[scan.rows[obs.rows]])
         if on_scan is not None:
             on_scan()
-    R_gt = np.stack([np.asarray(s.gt.part_rotations, dtype=np.float64) for s in scans])
+    return observations, labels_gt, np.stack([np.asarray(s.gt.part_rotations, dtype=np.float64) for s in scans])
+
+
+def _instance_folds(scans: Sequence, seed: int) -> tuple[np.ndarray | None, np.ndarray]:
+    """(each scan's instance (S,), or None where a scan does not say; each scan's fold (S,),
+    :func:`opalign.train.modes.grouped_folds` by instance)."""
+    instances = [scan.instance for scan in scans]
+    groups = None if None in instances else np.array(instances)
+    return groups, grouped_folds(len(scans), groups, seed=seed)
+
+
+def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
+                  on_scan: Callable[[], None] | None = None, second_mode: bool = True,
+                  frames: bool = True, template: bool = True, units_tried: Sequence[str] = UNITS,
+                  cell_shares: Sequence[float] = CELL_SHARES, deadline: float | None = None,
+                  states: bool = True) -> NetCalibration:
+    """Calibrate a trained network on training scans with GT (the module docstring's steps).
+
+    scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
+    into the scan's points, its GT); num_points, seed: the predict sampling. ``on_scan`` is
+    called after each scan's prediction. ``second_mode``: look for a second frame mode;
+    ``frames``: fit the object frame's corrections (box frame, view prior); ``template``: fit the
+    articulation search's part template, built in
+    each of ``units_tried`` (:data:`opalign.train.template.UNITS`) at each of ``cell_shares``
+    (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent; ``states``: fit
+    the state correction (all four False: the paper's calibration).
+    ``deadline``: the :func:`time.monotonic` time by which the template's builds must end (a
+    training run's time budget): a build after the first is tried only where the longest one
+    so far would end before it, and a warning says how many were left out (None: all of them).
+    """
+    cat = get_category(category)
+    if not scans:
+        raise BadInputError("the calibration needs at least one training scan with ground truth")
+    observations, labels_gt, R_gt = _observed(net, scans, num_points, seed, on_scan)
     t_gt = np.stack([o.norm.to_norm(s.gt.part_translations) for o, s in zip(observations, scans)])
     net_labels, parts = _fit_mode(observations, labels_gt, R_gt, t_gt, np.arange(len(scans)), seed)
 
@@ -993,9 +1032,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     calibration = NetCalibration(parts, net_labels, np.full(J, FROM_PARTS, dtype=np.int64), axes, pivots,
                                  np.zeros(J))
     S = len(scans)
-    instances = [scan.instance for scan in scans]
-    groups = None if None in instances else np.array(instances)
-    fold = grouped_folds(S, groups, seed=seed)
+    groups, fold = _instance_folds(scans, seed)
     cross_validated = len(np.unique(fold)) > 1
     # The second mode told by the geometry alone, and by the views too: each with its own joints,
     # since each mode keeps the joint axes and pivots of its own scans (a door hinged on the other
@@ -1082,8 +1119,91 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
             medians.append(float(np.median(errs)))
         best = int(np.argmin(medians))
         calibration.joint_source[k], calibration.direction_error_deg[k] = candidates[best], medians[best]
+    if states and cross_validated:
+        calibration.state_correction = _fit_state_correction(calibration, cat, observations, scans, labels_gt, R_gt,
+                                                             fold, seed)
     return calibration
 
 
-__all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG", "MIN_FRAME_GAIN_DEG", "NetCalibration", "OTHER_MODE_DEG",
-           "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts", "observe", "posed_parts"]
+def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_gt: np.ndarray, fold: np.ndarray,
+                     seed: int) -> list:
+    """Each training scan's :func:`_assembled_parts` under ``cal``, its template (where it has one)
+    built the same way but without the scan's fold: the template holds the GT parts of the very
+    instances it is searched on, where they fit better than on an instance it never saw."""
+    if cal.template is None:
+        return [_assembled_parts(cal, cat, o) for o in observations]
+    units, share = cal.template.units, cal.template.cell_share
+    scales = np.array([metres_per_unit(units, o.norm.scale) for o in observations])
+    points, joints = _template_points(cat, scans, R_gt, scales), _joints_in(cat, _canonical_joints(cat, scans), scales)
+    assembled = [None] * len(observations)
+    for k in np.unique(fold):
+        built = _template_of(cat, points, joints, np.flatnonzero(fold != k), seed, units, share)
+        held_out = dataclasses.replace(cal, template=dataclasses.replace(
+            cal.template, parts=built.parts, axes=built.axes, pivots=built.pivots, states=built.states, _setup=None))
+        for i in np.flatnonzero(fold == k):
+            assembled[i] = _assembled_parts(held_out, cat, observations[i])
+    return assembled
+
+
+def _fit_state_correction(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
+                          fold: np.ndarray, seed: int) -> StateCorrection | None:
+    """The state correction (:mod:`opalign.train.states`) of what predict outputs on the training
+    scans, each searched with a template built without its fold (:func:`_held_out_parts`); each
+    joint's line used where, each fold corrected by the lines of the other folds, their mean part
+    rotation error drops by :data:`MIN_STATE_CORRECTION_GAIN_DEG` (a prismatic joint's: their
+    translation error, by :data:`MIN_STATE_CORRECTION_GAIN_M`), each scored as the evaluation
+    scores it (:func:`_scored`'s part correspondence); None for a category without joints. The GT
+    states are signed like the predicted directions (a door hinged on the other side opens the
+    other way)."""
+    P, J = cat.num_parts, cat.num_joints
+    if J == 0:
+        return None
+    assembled = _held_out_parts(cal, cat, observations, scans, R_gt, fold, seed)
+    joints = [_assembled_joints(posed, cat, o) for posed, o in zip(assembled, observations)]
+    predicted = np.array([[joint.state for joint in found] for found in joints])
+    signs = np.array([[1.0 if joint.direction @ np.asarray(d) >= 0 else -1.0
+                       for joint, d in zip(found, scan.gt.joint_directions)] for found, scan in zip(joints, scans)])
+    target = signs * np.array([np.asarray(scan.gt.joint_states, dtype=np.float64) for scan in scans])
+    t_gt = [np.asarray(scan.gt.part_translations, dtype=np.float64) for scan in scans]
+    lines = {k: fit_lines(predicted[fold != k], target[fold != k]) for k in np.unique(fold)}
+
+    def errors(k: int | None) -> np.ndarray:
+        # The mean part (rotation, translation) errors of the outputs, with joint k's held-out
+        # line applied (None: none).
+        total = np.zeros(2)
+        for i, (posed, found) in enumerate(zip(assembled, joints)):
+            R, t = posed[1], posed[2]
+            if k is not None:
+                R, t, _ = StateCorrection(*lines[fold[i]], np.arange(J) == k).corrected(cat, R, t, found)
+            perm = list(matched_part_ious(posed[4], labels_gt[i], P)[0])
+            total += [rotation_error_deg(R[perm], R_gt[i]).mean(), np.linalg.norm(t[perm] - t_gt[i], axis=1).mean()]
+        return total / len(assembled)
+
+    before = errors(None)
+    figures, use = [], np.zeros(J, dtype=bool)
+    for k, spec in enumerate(cat.joints):
+        measure, gain = (1, MIN_STATE_CORRECTION_GAIN_M) if spec.type == PRISMATIC else (0, MIN_STATE_CORRECTION_GAIN_DEG)
+        after = errors(k)[measure]
+        use[k] = after <= before[measure] - gain
+        figures.append([round(float(before[measure]), 4), round(float(after), 4)])
+    return StateCorrection(*fit_lines(predicted, target), use, figures)
+
+
+def fit_state_correction(net, calibration: NetCalibration, scans: Sequence, category: str, num_points: int,
+                         seed: int = 0) -> NetCalibration:
+    """``calibration`` (of ``net``, by :func:`calibrate_net` on these ``scans`` with this sampling)
+    with its state correction fitted again, the rest kept: the last step of
+    :func:`calibrate_net` alone, for a model calibrated before it."""
+    cat = get_category(category)
+    observations, labels_gt, R_gt = _observed(net, scans, num_points, seed)
+    fold = _instance_folds(scans, seed)[1]
+    if len(np.unique(fold)) < 2:
+        raise BadInputError("the state correction is cross-validated: it needs scans of several instances")
+    return dataclasses.replace(calibration, state_correction=_fit_state_correction(
+        calibration, cat, observations, scans, labels_gt, R_gt, fold, seed))
+
+
+__all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
+           "MIN_FRAME_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration",
+           "OTHER_MODE_DEG", "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts",
+           "fit_state_correction", "observe", "posed_parts"]

@@ -373,11 +373,13 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
 
 
 def calibration_records(calibration) -> dict:
-    """The record entries of a calibration's second frame mode, frame corrections and part
-    template (each None where it has none)."""
+    """The record entries of a calibration's second frame mode, frame corrections, part template
+    and state correction (each None where it has none)."""
+    states = None if calibration is None else calibration.state_correction
     return {"calibration_second_mode": second_mode_record(calibration),
             "calibration_frames": frames_record(calibration),
-            "calibration_template": template_record(calibration)}
+            "calibration_template": template_record(calibration),
+            "calibration_state_correction": None if states is None else states.to_dict()}
 
 
 def second_mode_record(calibration) -> dict | None:

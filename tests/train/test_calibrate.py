@@ -22,6 +22,7 @@ from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, SEARCH_BIASES, ST
                                      _mode_features, _num_mode_features, _turn_classifier, assemble, calibrate_net,
                                      observe)
 from opalign.train.modes import fit_classifier, grouped_folds
+from opalign.train.states import StateCorrection
 from opalign.train.template import CELL_SHARES
 from opalign.train.views import nearest_view_deg
 from opalign.train.turns import TURN_FEATURES
@@ -242,6 +243,28 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
         NetCalibration.from_dict(cal.to_dict(), get_category("basket"))
     with pytest.raises(BadInputError):
         NetCalibration.from_dict({"parts": {}}, get_category("laptop"))
+
+
+def test_assemble_moves_the_lid_by_the_state_correction_it_uses(laptop_train, laptop_test):
+    net, train, _, _ = taught_stand_in(laptop_train)
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED)
+    cat = get_category("laptop")
+    (scan,) = calibration_scans(laptop_test[:1])
+    net.learn(scan.points, scan.rows, scan.gt)
+    obs = observe(net, scan.points, NUM_POINTS, SEED)
+    parts, (joint,), labels = assemble(cal, cat, obs)
+    line = StateCorrection(np.array([1.1]), np.array([0.05]), np.array([True]), [[3.0, 2.0]])
+    for use in (True, False):
+        corrected = dataclasses.replace(cal, state_correction=dataclasses.replace(line, use=np.array([use])))
+        back = NetCalibration.from_dict(corrected.to_dict(), cat)
+        assert back.to_dict() == corrected.to_dict()
+        moved, (moved_joint,), moved_labels = assemble(back, cat, obs)
+        shift = 0.1 * joint.state + 0.05 if use else 0.0
+        assert moved_joint.state == pytest.approx(joint.state + shift)
+        np.testing.assert_array_equal(moved_labels, labels)
+        np.testing.assert_allclose(moved[0].rotation, parts[0].rotation)
+        lid = Rotation.from_rotvec(shift * joint.direction).as_matrix() @ parts[1].rotation
+        np.testing.assert_allclose(moved[1].rotation, lid, atol=1e-9)
 
 
 def test_a_second_mode_of_one_part_alone_is_found_too(laptop_train_30, laptop_test):
