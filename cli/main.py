@@ -97,20 +97,32 @@ def predict(scans, model, method, out, save_ply, plot, device):
 @click.option("--data", required=True, type=click.Path(), help="Folder of test scans with ground truth.")
 @click.option("--method", default="opalign", show_default=True, help=METHOD_HELP)
 @click.option("--out", type=click.Path(), help="Folder for the per-scan CSV and the summary JSON.")
+@click.option("--jitter", default=0.0, show_default=True, metavar="METRES",
+              help="Gaussian noise added to every coordinate the method sees (a sensor's depth noise).")
+@click.option("--outliers", default=0.0, show_default=True, metavar="SHARE",
+              help="Share of points moved off by a further Gaussian offset (stray returns).")
+@click.option("--outlier-spread", default=0.1, show_default=True, metavar="METRES",
+              help="Standard deviation, per coordinate, of the outliers' offset.")
+@click.option("--noise-seed", default=0, show_default=True, help="Seed of the noise draws (with each scan's place).")
 @handle_errors
-def evaluate(model, data, method, out):
+def evaluate(model, data, method, out, jitter, outliers, outlier_spread, noise_seed):
     """Run a method on every scan of DATA and score it (SPEC section 4 metrics).
 
     Prints the summary as the paper's Table 2 (IoU, rotation, translation, pivot, direction,
     FPS) and Table 3 (rates); with --out, writes per_scan.csv and summary.json there. A scan
-    that cannot be read is reported and counted, and the others are still scored.
+    that cannot be read is reported and counted, and the others are still scored. --jitter and
+    --outliers perturb the points the method sees (the ground truth stays), seeded, to measure
+    how it holds up on noisier data than it was trained on; the summary records them.
     """
+    from opalign.eval.perturb import Perturbation
     from opalign.eval.runner import evaluate_dir, format_summary, write_evaluation
     from opalign.methods.registry import load_model
 
+    perturbation = Perturbation(jitter, outliers, outlier_spread, noise_seed)
     estimator = load_model(method, model)
     result = evaluate_dir(
-        estimator, data, wrap=lambda it, n: progress(it, total=n, desc="evaluate", unit="scan")
+        estimator, data, wrap=lambda it, n: progress(it, total=n, desc="evaluate", unit="scan"),
+        perturbation=perturbation,
     )
     for path, problem in result.failures:
         click.echo(f"skipped: {path}: {problem}", err=True)

@@ -37,7 +37,7 @@ opalign train --category laptop --iterations 800 --out /tmp/x/ablation/laptop/no
 
 def test_the_ablation_is_carried_over_once_with_its_commands():
     script = _script()
-    section = script.carried_ablation(PREVIOUS)
+    section = script.carried_section(PREVIOUS, "## Ablation", lambda line: "/ablation/" in line)
     assert section[0] == "## Ablation (the paper's Table 4) on laptop"
     assert section.count(script.CARRIED) == 1 and "| laptop | opalign full | 4.36 |" in section
     assert [line for line in section if line.startswith("opalign ")] == PREVIOUS.splitlines()[-3:-1]
@@ -45,11 +45,11 @@ def test_the_ablation_is_carried_over_once_with_its_commands():
     # Carried again, it is not marked twice nor its commands listed twice.
     start, end = PREVIOUS.index("## Ablation"), PREVIOUS.index("## Commands")
     again = PREVIOUS[:start] + "\n".join(section) + "\n" + PREVIOUS[end:]
-    assert script.carried_ablation(again) == section
+    assert script.carried_section(again, "## Ablation", lambda line: "/ablation/" in line) == section
 
 
 def test_no_ablation_section_carries_nothing():
-    assert _script().carried_ablation("# Results\n\n## opalign\n\ntable\n") == []
+    assert _script().carried_section("# Results\n\n## opalign\n\ntable\n", "## Ablation", bool) == []
 
 
 def test_the_state_correction_table_gives_each_joint_in_its_own_units(monkeypatch):

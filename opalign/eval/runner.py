@@ -7,6 +7,7 @@ Outputs: one CSV row per scan and a summary JSON, both written atomically.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -23,6 +24,7 @@ from ..files import atomic_output
 from ..methods.base import Method
 from ..pipeline import predict_scan
 from .metrics import score_scan, summarise
+from .perturb import Perturbation
 
 
 @dataclass
@@ -57,16 +59,21 @@ def evaluate_dir(
     method: Method,
     data_dir: str,
     wrap: Callable[[Iterable, int], Iterable] | None = None,
+    perturbation: Perturbation | None = None,
 ) -> Evaluation:
-    """Predict and score every scan of ``data_dir``; ``wrap(iterable, total)`` adds a progress bar."""
+    """Predict and score every scan of ``data_dir``; ``wrap(iterable, total)`` adds a progress bar.
+    With a ``perturbation``, each scan's points are perturbed (seeded by its place in the sorted
+    list) before the method sees them, and the summary says how."""
     paths = list_scans(data_dir)
     result = Evaluation()
     predict_s = 0.0
-    for path in wrap(paths, len(paths)) if wrap else paths:
+    for index, path in enumerate(wrap(paths, len(paths)) if wrap else paths):
         try:
             scan = read_scan(path)
             if scan.gt is None:
                 raise BadInputError("has no ground truth to score against", path)
+            if perturbation is not None and not perturbation.is_identity:
+                scan = dataclasses.replace(scan, points=perturbation.apply(scan.points, index))
             start = time.perf_counter()
             pred = predict_scan(method, scan)
             elapsed = time.perf_counter() - start
@@ -83,6 +90,8 @@ def evaluate_dir(
         num_failed=len(result.failures),
         fps=len(result.rows) / predict_s if predict_s > 0 else None,
     )
+    if perturbation is not None and not perturbation.is_identity:
+        summary["perturbation"] = perturbation.to_dict()
     result.summary = summary
     return result
 
