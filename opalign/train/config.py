@@ -65,6 +65,9 @@ class TrainConfig:
     pool_points:     points kept per training scan (a seeded sample); each step draws
                      ``num_points`` of them without replacement.
     noise:           standard deviation of the Gaussian jitter added after the random rotation.
+    outliers / outlier_spread: the share of each cloud's points moved off by a further Gaussian
+                     offset of ``outlier_spread`` metres per coordinate, as a sensor's stray
+                     returns (0: none; the generated scans hold flying pixels already).
     checkpoint_every: steps between training checkpoints (0: none until the end).
     time_limit_s:    wall-clock budget of the whole run (data, training, calibration); the
                      training loop stops early when it would overrun it (None: no limit).
@@ -90,6 +93,8 @@ class TrainConfig:
     num_instances: int = 50
     pool_points: int = 2048
     noise: float = 1e-3
+    outliers: float = 0.0
+    outlier_spread: float = 0.1
     checkpoint_every: int = 100
     time_limit_s: float | None = 40 * 60.0
     calibration_scans: int = 500
@@ -114,6 +119,9 @@ class TrainConfig:
             )
         if not (self.lr > 0 and self.noise >= 0 and self.seed >= 0 and self.checkpoint_every >= 0):
             raise BadInputError("training config: need lr > 0, noise >= 0, seed >= 0, checkpoint_every >= 0")
+        if not (0.0 <= self.outliers <= 1.0 and self.outlier_spread > 0):
+            raise BadInputError(f"training config: need outliers in 0..1 and outlier_spread > 0, got "
+                                f"{self.outliers!r} and {self.outlier_spread!r}")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise BadInputError(f"training config: time_limit_s must be > 0 or None, got {self.time_limit_s}")
         # Unknown loss or network fields fail here, before minutes of data generation.

@@ -150,7 +150,8 @@ class StepDraws(NamedTuple):
     """The random choices of one step's global batch (B clouds of N points).
 
     which (B,) int64 pool of each cloud; rows (B, N) int64 distinct pool points of each;
-    R (B, 3, 3) float64 proper rotations; noise (B, N, 3) float64 jitter.
+    R (B, 3, 3) float64 proper rotations; noise (B, N, 3) float64 jitter, and the outliers'
+    offsets on the points they move.
     """
 
     which: np.ndarray
@@ -167,6 +168,10 @@ def step_draws(config: TrainConfig, step: int, num_pools: int, pool_size: int) -
     rows = np.stack([rng.choice(pool_size, N, replace=False) for _ in range(B)])
     R = Rotation.random(B, random_state=rng).as_matrix()
     noise = rng.normal(scale=config.noise, size=(B, N, 3))
+    if config.outliers > 0:
+        # Drawn after the rest, so that a run without outliers keeps its draws.
+        stray = rng.random((B, N)) < config.outliers
+        noise[stray] += rng.normal(scale=config.outlier_spread, size=(int(stray.sum()), 3))
     return StepDraws(which, rows, R, noise)
 
 
@@ -176,7 +181,8 @@ def step_batch(pools: np.ndarray, config: TrainConfig, step: int, rank: int = 0,
     The global batch (B = config.batch_size) depends only on (config.seed, step)
     (:func:`step_draws`): scans drawn uniformly with replacement, ``config.num_points`` pool
     points without replacement each, rotated by a uniformly random rotation, jittered by
-    Gaussian noise of ``config.noise``, then :func:`normalise_clouds`; process ``rank`` of
+    Gaussian noise of ``config.noise`` (a ``config.outliers`` share of the points moved off
+    further), then :func:`normalise_clouds`; process ``rank`` of
     ``world`` takes the rank-th of ``world`` equal slices.
     """
     draws = step_draws(config, step, pools.shape[0], pools.shape[1])

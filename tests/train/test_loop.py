@@ -59,6 +59,21 @@ def test_step_batch_is_the_rotated_jittered_normalised_pool_sample(laptop_set):
     assert not np.array_equal(batch, step_batch(pools, config.replace(seed=1), 7))
 
 
+def test_outliers_move_their_share_of_the_points_and_leave_the_other_draws_alone(laptop_set):
+    pools = laptop_set.pools
+    config = tiny(batch_size=8, noise=1e-3)
+    plain = step_draws(config, 5, *pools.shape[:2])
+    stray = step_draws(config.replace(outliers=0.2, outlier_spread=0.3), 5, *pools.shape[:2])
+    for name in ("which", "rows", "R"):
+        np.testing.assert_array_equal(getattr(stray, name), getattr(plain, name))
+    moved = np.abs(stray.noise - plain.noise).max(axis=-1) > 0
+    assert moved.mean() == pytest.approx(0.2, abs=0.05)
+    np.testing.assert_array_equal(stray.noise[~moved], plain.noise[~moved])
+    assert np.std(stray.noise[moved] - plain.noise[moved]) == pytest.approx(0.3, rel=0.1)
+    with pytest.raises(BadInputError, match="outliers"):
+        TrainConfig("laptop", outliers=1.5)
+
+
 def test_step_batch_slices_of_a_distributed_run_make_the_global_batch(laptop_set):
     config = tiny(batch_size=6)
     whole = step_batch(laptop_set.pools, config, 3)
