@@ -3,7 +3,7 @@
     .venv/bin/python scripts/train_models.py [--categories laptop,...] [--work build/opalign_models]
                                              [--iterations N] [--test-scans 100] [--force]
                                              [--loss JSON] [--net JSON] [--recalibrate]
-                                             [--correct-states]
+                                             [--correct-states] [--ship MODEL.pt]
 
 Per category: generate the training scans in memory (seed 0), train, calibrate (the only GT
 use), score on a generated test split, then copy the model to
@@ -14,7 +14,9 @@ state in the work folder. Progress goes to <work>/train_models.log. ``--recalibr
 nothing: it calibrates the shipped categories' models (kept in the work folder) again with this
 version's calibration and scores them again. ``--correct-states`` refits only the calibration's
 last step, the state correction (:mod:`opalign.train.states`), on the same training scans, the
-rest of the shipped calibration kept, and scores the models again.
+rest of the shipped calibration kept, and scores the models again. ``--ship MODEL.pt`` trains
+nothing: it scores a model that ``opalign train`` wrote (its category's, the one category given)
+and ships it with a record made from the model's own (its command, config, steps, wall time).
 
 The run has no time budget (``time_limit_s=None``): every category trains its full default
 length, which changes nothing but the length; the record holds the wall time it took.
@@ -147,6 +149,32 @@ def correct_states_category(category: str, args, log: logging.Logger) -> dict:
     return score_and_ship(category, model, calibration, record, args)
 
 
+def ship_trained(category: str, path: str, args, log: logging.Logger) -> dict:
+    """Score the model ``opalign train`` wrote at ``path`` and ship it, its record built from the
+    model's own: the command that made it, and the `opalign train` line that trains its config
+    again (the fields that differ from the defaults in --config)."""
+    from opalign.methods.opalign import OPAlignMethod
+    from opalign.train.config import TrainConfig
+
+    method = OPAlignMethod.load(path)
+    made = method.record_
+    if method.category != category:
+        raise SystemExit(f"{path}: a {method.category} model, not a {category} one")
+    config = TrainConfig.from_dict(made["config"])
+    default = TrainConfig(category).to_dict()
+    overrides = {k: v for k, v in config.to_dict().items()
+                 if k not in ("category", "seed", "iterations", "time_limit_s") and v != default[k]}
+    equivalent = (f"opalign train --category {category} --seed {config.seed} --iterations {config.iterations} "
+                  f"--time-limit 0" + (f" --config '{json.dumps(overrides)}'" if overrides else ""))
+    model = Path(args.work) / f"{category}.pt"
+    shutil.copyfile(path, model)
+    log.info("%s: shipping %s (%s)", category, path, made["command"])
+    record = {"method": "opalign", "category": category, "opalign_version": __version__,
+              "command": made["command"], "equivalent_cli": equivalent,
+              **{key: made[key] for key in ("seed", "data", "iterations", "steps", "wall_time_s", "config")}}
+    return score_and_ship(category, model, method.calibration_, record, args)
+
+
 def score_and_ship(category: str, model: Path, calibration, record: dict, args) -> dict:
     """Score ``model`` on the generated test split, then copy it and its record (``record`` plus
     the figures) into the package, each atomically."""
@@ -187,6 +215,8 @@ def main() -> None:
                         help="calibrate and score the shipped categories' trained models again, no training")
     parser.add_argument("--correct-states", action="store_true",
                         help="fit the shipped categories' state corrections again, the rest of their calibration kept")
+    parser.add_argument("--ship", metavar="MODEL.pt",
+                        help="score and ship this model that `opalign train` wrote (one category), no training")
     parser.add_argument("--loss", help="JSON object of LossConfig fields, merged into the default recipe's")
     parser.add_argument("--net", help="JSON object of NetConfig fields, merged into the default recipe's")
     parser.add_argument("--out", default=str(OUT), help="where the models go (default: inside the package)")
@@ -197,9 +227,14 @@ def main() -> None:
                         format="%(asctime)s %(message)s")
     log = logging.getLogger("train_models")
     log.addHandler(logging.StreamHandler(sys.stdout))
+    if args.ship and len(args.categories.split(",")) != 1:
+        parser.error("--ship ships one category's model: give it with --categories")
     for category in args.categories.split(","):
         if category not in CATEGORIES:
             parser.error(f"unknown category {category!r}")
+        if args.ship:
+            ship_trained(category, args.ship, args, log)
+            continue
         out = Path(args.out)
         shipped = (out / f"{category}.pt").exists() and (out / f"{category}.json").exists()
         if args.recalibrate or args.correct_states:

@@ -111,13 +111,15 @@ def robustness_table(summaries: dict[str, list[dict]], robust: dict) -> list[str
     lines = ["| category | method | " + " | ".join(f"{name}: rotation deg, IoU %" for name in names) + " |",
              "|---|---|" + "---|" * len(names)]
     for method, rows in summaries.items():
-        for row in rows:
-            noisy = robust.get((method, row["category"]))
-            if noisy is None:
-                continue
-            cells = [row] + [noisy[name] for name, _ in ROBUSTNESS]
-            lines.append(f"| {row['category']} | {method} | "
+        scored = [[row] + [robust[method, row["category"]][name] for name, _ in ROBUSTNESS]
+                  for row in rows if (method, row["category"]) in robust]
+        for cells in scored:
+            lines.append(f"| {cells[0]['category']} | {method} | "
                          + " | ".join(f"{c['rot_err_deg']:.2f}, {c['miou_pct']:.1f}" for c in cells) + " |")
+        if scored:
+            means = [(statistics.mean(cells[i]["rot_err_deg"] for cells in scored),
+                      statistics.mean(cells[i]["miou_pct"] for cells in scored)) for i in range(len(names))]
+            lines.append(f"| **mean** | {method} | " + " | ".join(f"{r:.2f}, {u:.1f}" for r, u in means) + " |")
     return lines
 
 
