@@ -97,55 +97,39 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
     return record
 
 
-def recalibrate_category(category: str, args, log: logging.Logger) -> dict:
-    """Calibrate the trained model of the work folder again with this version's calibration
-    (the same training scans, regenerated from its config), then score and ship it."""
+def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dict:
+    """Fit the work folder's trained model's calibration again on its training scans, regenerated
+    from its config, then score and ship it: all of it with this version's calibration (``step``
+    "recalibrated", reading as many training scans as this version's default does), or its
+    state correction alone, the rest kept ("states_corrected")."""
     from opalign.methods.opalign import OPAlignMethod
-    from opalign.train.calibrate import calibrate_net
+    from opalign.train.calibrate import calibrate_net, fit_state_correction
     from opalign.train.config import TrainConfig
     from opalign.train.loop import PREDICT_SEED, load_training_set
 
     model = Path(args.work) / f"{category}.pt"
     record = json.loads((Path(args.out) / f"{category}.json").read_text())
     method = OPAlignMethod.load(str(model))
-    # The calibration reads as many training scans as this version's default does.
-    scans = TrainConfig(category).calibration_scans
-    config = TrainConfig.from_dict({**method.record_["config"], "calibration_scans": scans})
-    method.record_["config"] = record["config"] = config.to_dict()
+    if step == "recalibrated":
+        scans = TrainConfig(category).calibration_scans
+        config = TrainConfig.from_dict({**method.record_["config"], "calibration_scans": scans})
+        method.record_["config"] = record["config"] = config.to_dict()
+    else:
+        config = TrainConfig.from_dict(method.record_["config"])
     data = load_training_set(config, workers=2)
     start = time.perf_counter()
-    calibration = calibrate_net(method.net_, data.calibration, category, config.num_points, PREDICT_SEED)
+    if step == "recalibrated":
+        calibration = calibrate_net(method.net_, data.calibration, category, config.num_points, PREDICT_SEED)
+    else:
+        calibration = fit_state_correction(method.net_, method.calibration_, data.calibration, category,
+                                           config.num_points, PREDICT_SEED)
     method.calibration_ = calibration
     method.save(str(model))
     seconds = time.perf_counter() - start
-    log.info("%s: recalibrated in %.0f s: %s", category, seconds, calibration.parts)
-    record["recalibrated"] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv]),
-                              "calibrate_s": round(seconds, 1)}
-    return score_and_ship(category, model, calibration, record, args)
-
-
-def correct_states_category(category: str, args, log: logging.Logger) -> dict:
-    """Fit the state correction of the work folder's trained and calibrated model again (the rest
-    of its calibration kept) on its training scans, regenerated from its config; score and ship it."""
-    from opalign.methods.opalign import OPAlignMethod
-    from opalign.train.calibrate import fit_state_correction
-    from opalign.train.config import TrainConfig
-    from opalign.train.loop import PREDICT_SEED, load_training_set
-
-    model = Path(args.work) / f"{category}.pt"
-    record = json.loads((Path(args.out) / f"{category}.json").read_text())
-    method = OPAlignMethod.load(str(model))
-    config = TrainConfig.from_dict(method.record_["config"])
-    data = load_training_set(config, workers=2)
-    start = time.perf_counter()
-    calibration = fit_state_correction(method.net_, method.calibration_, data.calibration, category,
-                                       config.num_points, PREDICT_SEED)
-    method.calibration_ = calibration
-    method.save(str(model))
-    seconds = time.perf_counter() - start
-    log.info("%s: state correction fitted in %.0f s: %s", category, seconds, calibration.state_correction)
-    record["states_corrected"] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv]),
-                                  "fit_s": round(seconds, 1)}
+    log.info("%s: %s in %.0f s: %s", category, step, seconds,
+             calibration.parts if step == "recalibrated" else calibration.state_correction)
+    record[step] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv]),
+                    "calibrate_s" if step == "recalibrated" else "fit_s": round(seconds, 1)}
     return score_and_ship(category, model, calibration, record, args)
 
 
@@ -239,7 +223,7 @@ def main() -> None:
         shipped = (out / f"{category}.pt").exists() and (out / f"{category}.json").exists()
         if args.recalibrate or args.correct_states:
             if shipped:
-                (recalibrate_category if args.recalibrate else correct_states_category)(category, args, log)
+                _calibrate_again(category, args, log, "recalibrated" if args.recalibrate else "states_corrected")
             continue
         if not args.force and shipped:
             log.info("%s: shipped already, skipped (--force retrains)", category)

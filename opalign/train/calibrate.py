@@ -1166,6 +1166,8 @@ def _fit_state_correction(cal: NetCalibration, cat: Category, observations, scan
     target = signs * np.array([np.asarray(scan.gt.joint_states, dtype=np.float64) for scan in scans])
     t_gt = [np.asarray(scan.gt.part_translations, dtype=np.float64) for scan in scans]
     lines = {k: fit_lines(predicted[fold != k], target[fold != k]) for k in np.unique(fold)}
+    # Each scan's part correspondence, as the evaluation scores it: its labels do not move.
+    perms = [list(matched_part_ious(posed[4], gt, P)[0]) for posed, gt in zip(assembled, labels_gt)]
 
     def errors(k: int | None) -> np.ndarray:
         # The mean part (rotation, translation) errors of the outputs, with joint k's held-out
@@ -1175,7 +1177,7 @@ def _fit_state_correction(cal: NetCalibration, cat: Category, observations, scan
             R, t = posed[1], posed[2]
             if k is not None:
                 R, t, _ = StateCorrection(*lines[fold[i]], np.arange(J) == k).corrected(cat, R, t, found)
-            perm = list(matched_part_ious(posed[4], labels_gt[i], P)[0])
+            perm = perms[i]
             total += [rotation_error_deg(R[perm], R_gt[i]).mean(), np.linalg.norm(t[perm] - t_gt[i], axis=1).mean()]
         return total / len(assembled)
 
