@@ -3,7 +3,7 @@
     .venv/bin/python scripts/train_models.py [--categories laptop,...] [--work build/opalign_models]
                                              [--iterations N] [--test-scans 100] [--force]
                                              [--loss JSON] [--net JSON] [--recalibrate]
-                                             [--correct-states] [--ship MODEL.pt]
+                                             [--last-steps] [--ship MODEL.pt]
 
 Per category: generate the training scans in memory (seed 0), train, calibrate (the only GT
 use), score on a generated test split, then copy the model to
@@ -12,9 +12,10 @@ iterations, wall time, test-split figures). Resumable: a category whose model an
 in the package is skipped (unless --force), and an interrupted one continues from its training
 state in the work folder. Progress goes to <work>/train_models.log. ``--recalibrate`` trains
 nothing: it calibrates the shipped categories' models (kept in the work folder) again with this
-version's calibration and scores them again. ``--correct-states`` refits only the calibration's
-last step, the state correction (:mod:`opalign.train.states`), on the same training scans, the
-rest of the shipped calibration kept, and scores the models again. ``--ship MODEL.pt`` trains
+version's calibration and scores them again. ``--last-steps`` refits only the calibration's
+last steps, the search again from the root's faces and the state correction
+(:mod:`opalign.train.states`), on the same training scans, the rest of the shipped calibration
+kept, and scores the models again. ``--ship MODEL.pt`` trains
 nothing: it scores a model that ``opalign train`` wrote (its category's, the one category given)
 and ships it with a record made from the model's own (its command, config, steps, wall time).
 
@@ -101,9 +102,10 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     """Fit the work folder's trained model's calibration again on its training scans, regenerated
     from its config, then score and ship it: all of it with this version's calibration (``step``
     "recalibrated", reading as many training scans as this version's default does), or its
-    state correction alone, the rest kept ("states_corrected")."""
+    last steps alone (the root's faces and the state correction), the rest kept
+    ("last_steps_refitted")."""
     from opalign.methods.opalign import OPAlignMethod
-    from opalign.train.calibrate import calibrate_net, fit_state_correction
+    from opalign.train.calibrate import calibrate_net, fit_last_steps
     from opalign.train.config import TrainConfig
     from opalign.train.loop import PREDICT_SEED, load_training_set
 
@@ -121,13 +123,14 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     if step == "recalibrated":
         calibration = calibrate_net(method.net_, data.calibration, category, config.num_points, PREDICT_SEED)
     else:
-        calibration = fit_state_correction(method.net_, method.calibration_, data.calibration, category,
-                                           config.num_points, PREDICT_SEED)
+        calibration = fit_last_steps(method.net_, method.calibration_, data.calibration, category,
+                                     config.num_points, PREDICT_SEED)
     method.calibration_ = calibration
     method.save(str(model))
     seconds = time.perf_counter() - start
     log.info("%s: %s in %.0f s: %s", category, step, seconds,
-             calibration.parts if step == "recalibrated" else calibration.state_correction)
+             calibration.parts if step == "recalibrated"
+             else f"root faces {calibration.root_faces_cross_validated}, {calibration.state_correction}")
     record[step] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv]),
                     "calibrate_s" if step == "recalibrated" else "fit_s": round(seconds, 1)}
     return score_and_ship(category, model, calibration, record, args)
@@ -197,8 +200,9 @@ def main() -> None:
     parser.add_argument("--force", action="store_true", help="retrain categories already shipped")
     parser.add_argument("--recalibrate", action="store_true",
                         help="calibrate and score the shipped categories' trained models again, no training")
-    parser.add_argument("--correct-states", action="store_true",
-                        help="fit the shipped categories' state corrections again, the rest of their calibration kept")
+    parser.add_argument("--last-steps", action="store_true",
+                        help="fit the shipped categories' root faces and state corrections again, the rest of their "
+                             "calibration kept")
     parser.add_argument("--ship", metavar="MODEL.pt",
                         help="score and ship this model that `opalign train` wrote (one category), no training")
     parser.add_argument("--loss", help="JSON object of LossConfig fields, merged into the default recipe's")
@@ -221,9 +225,9 @@ def main() -> None:
             continue
         out = Path(args.out)
         shipped = (out / f"{category}.pt").exists() and (out / f"{category}.json").exists()
-        if args.recalibrate or args.correct_states:
+        if args.recalibrate or args.last_steps:
             if shipped:
-                _calibrate_again(category, args, log, "recalibrated" if args.recalibrate else "states_corrected")
+                _calibrate_again(category, args, log, "recalibrated" if args.recalibrate else "last_steps_refitted")
             continue
         if not args.force and shipped:
             log.info("%s: shipped already, skipped (--force retrains)", category)

@@ -275,6 +275,16 @@ def states_table() -> list[str]:
     return lines
 
 
+def root_faces_table() -> list[str]:
+    """Whether each shipped model's predict searches again from the root's faces, from its record."""
+    lines = ["| category | searched again from the root's faces | mean part rotation error without / with "
+             "(deg) |", "|---|---|---|"]
+    for category, c in _shipped_records("calibration_root_faces"):
+        before, after = c["cross_validated"]
+        lines.append(f"| {category} | {'yes' if c['used'] else 'no'} | {before:.2f} / {after:.2f} |")
+    return lines
+
+
 def _best(figures: dict, named) -> float:
     """The least of the figures whose way's name ``named(name)`` says; NaN where none is."""
     return min((v for k, v in figures.items() if named(k)), default=float("nan"))
@@ -333,6 +343,16 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "rotation error (degrees) is higher by 1. "
                   "The figures are those cross-validated means (training scans, not the test split).", "",
                   *template_table(), "",
+                  "## The calibration's root faces", "",
+                  "The box frame above reads the object frame off every visible face, and a moving "
+                  "part's face seen larger than the root's (a safe's door wide open, a suitcase's lid) "
+                  "pulls it to the part's angle. After the search, each opalign model's predict may "
+                  "snap the root part's frame onto the faces of the points the search labelled root "
+                  "alone, and search again from there, where that lowers the mean part rotation error "
+                  "by 0.5 degrees, five-fold and grouped by object instance, each scan searched with a "
+                  "template built without its fold (docs/concepts.md). A category without the row was "
+                  "calibrated before this step.", "",
+                  *root_faces_table(), "",
                   "## The calibration's state correction", "",
                   "The states the articulation search finds regress toward the middle of their range "
                   "(its template is pooled over instances). Each opalign model's calibration fits, per "

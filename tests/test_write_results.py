@@ -60,3 +60,12 @@ def test_the_state_correction_table_gives_each_joint_in_its_own_units(monkeypatc
     lines = script.states_table()
     assert lines[2] == "| laptop | used, 1.100, -11.5 deg, 4.26 / 3.86 |"
     assert lines[3] == "| drawer | not used, 1.200, -25.0 mm, 96.40 / 97.00 |"
+
+
+def test_the_root_faces_table_says_where_each_model_searches_again(monkeypatch):
+    script = _script()
+    records = {"calibration_root_faces": [("safe", {"used": True, "cross_validated": [15.34, 12.1]}),
+                                          ("drawer", {"used": False, "cross_validated": [7.0, 7.4]})]}
+    monkeypatch.setattr(script, "_shipped_records", lambda key: iter(records[key]))
+    lines = script.root_faces_table()
+    assert lines[2:] == ["| safe | yes | 15.34 / 12.10 |", "| drawer | no | 7.00 / 7.40 |"]

@@ -43,6 +43,12 @@ from training scans with GT, what the paper's evaluation fixes:
   shares of the training scans put points in (:data:`opalign.train.template.CELL_SHARES`); a
   more elaborate build is kept where its cross-validated figures are better
   (:data:`MIN_TEMPLATE_GAIN`);
+- the root's faces (:func:`opalign.train.template.search_from_faces`): after the search, the root part's frame snapped onto
+  the visible faces of the points the search gave the root alone, and the search run again
+  from there. The box frame above sees every point, and a part's face seen larger than the
+  box's (a safe's door wide open, a suitcase's lid) pulls it to the part's angle; the search's
+  labels leave the part out. Kept only where instance-grouped cross-validation says it lowers
+  the mean part rotation error (by :data:`MIN_ROOT_FACES_GAIN_DEG`);
 - last, the state correction (:mod:`opalign.train.states`): per joint, the line from the
   states predict outputs to the training scans' GT states, which undoes the search's pull
   toward the middle of the range, each joint's kept where cross-validation says it lowers the
@@ -80,7 +86,7 @@ from ..methods.base import JointEstimate, PartPose
 from .modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier, fit_hidden_classifier,
                     grouped_folds, part_geometry)
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
-                       posed_sqdist)
+                       posed_sqdist, search_from_faces)
 from .boxframe import face_frames, surface_normals
 from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
 from .states import StateCorrection, fit_lines
@@ -130,6 +136,11 @@ MIN_TEMPLATE_GAIN = 1.0
 #: fitted on every training scan, so a small gain is not noise; the shipped laptop's 500 scans
 #: gave 4.26 -> 3.86 degrees.
 MIN_STATE_CORRECTION_GAIN_DEG, MIN_STATE_CORRECTION_GAIN_M = 0.25, 0.001
+#: Cross-validated drop of the mean part rotation error (degrees) that keeps the root's faces
+#: (:func:`opalign.train.template.search_from_faces`): on 60 test scans of each shipped model, the suitcase's went from 6.47 to
+#: 4.73, the safe's from 18.48 to 16.27, the oven's from 11.34 to 10.74, where the drawer's
+#: rose (a turn of 90 degrees, which faces cannot tell).
+MIN_ROOT_FACES_GAIN_DEG = 0.5
 
 
 @dataclass
@@ -253,6 +264,10 @@ class NetCalibration:
         of correcting the object frame the calibration tried, by name, or None (not tried).
     state_correction: the line per joint that predict takes its states through
         (:mod:`opalign.train.states`), or None (not kept, or a model calibrated before it).
+    root_faces: whether predict snaps the root onto the faces of the points the search gave
+        it and searches again from there (:func:`opalign.train.template.search_from_faces`; False for a model calibrated
+        before it); root_faces_cross_validated: the cross-validated mean part rotation error
+        (degrees) without it and with it, or None (not tried).
     """
 
     parts: Calibration
@@ -267,6 +282,8 @@ class NetCalibration:
     box_frame: bool = False
     frames_cross_validated: dict | None = None
     state_correction: StateCorrection | None = None
+    root_faces: bool = False
+    root_faces_cross_validated: list | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -282,6 +299,8 @@ class NetCalibration:
             "box_frame": bool(self.box_frame),
             "frames_cross_validated": self.frames_cross_validated,
             "state_correction": None if self.state_correction is None else self.state_correction.to_dict(),
+            "root_faces": bool(self.root_faces),
+            "root_faces_cross_validated": self.root_faces_cross_validated,
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
@@ -323,14 +342,20 @@ class NetCalibration:
         views = obj.get("view_prior")
         views = None if views is None else ViewPrior.from_dict(views)
         figures = obj.get("frames_cross_validated")
+        faces = obj.get("root_faces_cross_validated")
         try:
             figures = None if figures is None else {str(k): float(v) for k, v in figures.items()}
+            faces = None if faces is None else [float(v) for v in faces]
         except (AttributeError, TypeError, ValueError) as err:
             raise BadInputError(f"not a calibration of the opalign method ({err})") from None
         states = obj.get("state_correction")
         states = None if states is None else StateCorrection.from_dict(states, J)
+        if faces is not None and len(faces) != 2:
+            raise BadInputError("not a calibration of the opalign method (root_faces_cross_validated "
+                                "holds two figures)")
+        # Models calibrated before the root's faces existed searched once.
         return cls(parts, labels, source, axes, pivots, errors, second, template, views,
-                   bool(obj.get("box_frame", False)), figures, states)
+                   bool(obj.get("box_frame", False)), figures, states, bool(obj.get("root_faces", False)), faces)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -525,6 +550,8 @@ def _assembled_parts(cal: NetCalibration, category: Category, obs: Observation) 
     if template is not None and template.use_poses:
         found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root, fit,
                                  obs.norm.scale)
+        if cal.root_faces:
+            found = search_from_faces(template, category, found, obs.sample, *obs.normals, obs.norm.scale)
         R, t = found.R, found.t
     if template is not None and template.use_labels:
         labels = found.labels if found is not None else part_labels(
@@ -1005,8 +1032,9 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     ``frames``: fit the object frame's corrections (box frame, view prior); ``template``: fit the
     articulation search's part template, built in
     each of ``units_tried`` (:data:`opalign.train.template.UNITS`) at each of ``cell_shares``
-    (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent; ``states``: fit
-    the state correction (all four False: the paper's calibration).
+    (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent, and whether
+    to search again from the root's faces; ``states``: fit the state correction (all four False:
+    the paper's calibration).
     ``deadline``: the :func:`time.monotonic` time by which the template's builds must end (a
     training run's time budget): a build after the first is tried only where the longest one
     so far would end before it, and a warning says how many were left out (None: all of them).
@@ -1119,6 +1147,9 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
             medians.append(float(np.median(errs)))
         best = int(np.argmin(medians))
         calibration.joint_source[k], calibration.direction_error_deg[k] = candidates[best], medians[best]
+    if template and cross_validated:
+        calibration.root_faces, calibration.root_faces_cross_validated = _fit_root_faces(
+            calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
     if states and cross_validated:
         calibration.state_correction = _fit_state_correction(calibration, cat, observations, scans, labels_gt, R_gt,
                                                              fold, seed)
@@ -1143,6 +1174,24 @@ def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_g
         for i in np.flatnonzero(fold == k):
             assembled[i] = _assembled_parts(held_out, cat, observations[i])
     return assembled
+
+
+def _fit_root_faces(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
+                    fold: np.ndarray, seed: int) -> tuple[bool, list | None]:
+    """(whether predict takes the root's faces, :func:`opalign.train.template.search_from_faces`; the training scans' mean part
+    rotation error without and with them, degrees, or None where predict takes no search's
+    poses): each scan searched with a template built without its fold (:func:`_held_out_parts`)
+    and scored as the evaluation scores it (:func:`_scored`); kept where the error drops by
+    :data:`MIN_ROOT_FACES_GAIN_DEG`."""
+    if cal.template is None or not cal.template.use_poses:
+        return False, None
+    figures = []
+    for faces in (False, True):
+        assembled = _held_out_parts(dataclasses.replace(cal, root_faces=faces), cat, observations, scans, R_gt,
+                                    fold, seed)
+        figures.append(round(_mean_rotation([posed[4] for posed in assembled], [posed[1] for posed in assembled],
+                                            labels_gt, R_gt, cat.num_parts), 4))
+    return figures[1] <= figures[0] - MIN_ROOT_FACES_GAIN_DEG, figures
 
 
 def _fit_state_correction(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
@@ -1191,21 +1240,24 @@ def _fit_state_correction(cal: NetCalibration, cat: Category, observations, scan
     return StateCorrection(*fit_lines(predicted, target), use, figures)
 
 
-def fit_state_correction(net, calibration: NetCalibration, scans: Sequence, category: str, num_points: int,
-                         seed: int = 0) -> NetCalibration:
+def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: str, num_points: int,
+                   seed: int = 0) -> NetCalibration:
     """``calibration`` (of ``net``, by :func:`calibrate_net` on these ``scans`` with this sampling)
-    with its state correction fitted again, the rest kept: the last step of
-    :func:`calibrate_net` alone, for a model calibrated before it."""
+    with its last steps fitted again, the rest kept: whether to search again from the root's
+    faces (where it has a template), then the state correction; for a model calibrated before
+    them."""
     cat = get_category(category)
     observations, labels_gt, R_gt = _observed(net, scans, num_points, seed)
     fold = _instance_folds(scans, seed)[1]
     if len(np.unique(fold)) < 2:
-        raise BadInputError("the state correction is cross-validated: it needs scans of several instances")
+        raise BadInputError("the last steps are cross-validated: they need scans of several instances")
+    faces, figures = _fit_root_faces(calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
+    calibration = dataclasses.replace(calibration, root_faces=faces, root_faces_cross_validated=figures)
     return dataclasses.replace(calibration, state_correction=_fit_state_correction(
         calibration, cat, observations, scans, labels_gt, R_gt, fold, seed))
 
 
 __all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
-           "MIN_FRAME_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration",
+           "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration",
            "OTHER_MODE_DEG", "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts",
-           "fit_state_correction", "observe", "posed_parts"]
+           "fit_last_steps", "observe", "posed_parts"]

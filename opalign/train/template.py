@@ -36,7 +36,11 @@ from ..categories import PRISMATIC, Category
 from ..errors import BadInputError
 from ..kernels.grid import NearestGrid, pair_costs
 from ..kernels.joints import rodrigues
+from .boxframe import face_frames, normal_rows
 
+#: Fewest of the observed points' normals in the root part that :func:`search_from_faces` reads
+#: the root's faces from.
+MIN_FACE_NORMALS = 20
 #: Template points kept per part (a seeded subsample of one point per grid cell).
 TEMPLATE_POINTS = 4096
 #: Shares tried (by the calibration) of the scans that must put points of a part in a template
@@ -525,5 +529,26 @@ def fit_articulation(template: PartTemplate, category: Category, R_root: np.ndar
                         part_labels(sqd, tau, template.label_bias), cost)
 
 
-__all__ = ["CELL_SHARES", "UNITS", "Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid",
-           "metres_per_unit", "part_labels", "posed_sqdist"]
+def search_from_faces(template: PartTemplate, category: Category, found: Articulation, points: np.ndarray,
+                      normals: np.ndarray, flatness: np.ndarray, scan_scale: float = 1.0) -> Articulation:
+    """The search (:func:`fit_articulation`, the root not refined) from the root part of ``found``,
+    the search's result on ``points`` (n, 3), turned onto the faces of the points it labelled
+    root: :func:`opalign.train.boxframe.face_frames` of their normals, the frame nearest to the
+    root's, its position kept. normals (m, 3), flatness (m,): the points'
+    :func:`opalign.train.boxframe.surface_normals`, at their even subset
+    :func:`opalign.train.boxframe.normal_rows`. A face seen larger than the root's (a safe's door
+    wide open, a suitcase's lid) pulls a frame read off every point to the part's angle; the
+    search's labels leave the part out. ``found`` itself where fewer than
+    :data:`MIN_FACE_NORMALS` of the normals are the root's, or where their faces leave the
+    root's frame as it is."""
+    mine = found.labels[normal_rows(len(points), len(normals))] == 0
+    if mine.sum() < MIN_FACE_NORMALS:
+        return found
+    R_root = face_frames(found.R[0], normals[mine], flatness[mine])[0]
+    if np.array_equal(R_root, found.R[0]):
+        return found
+    return fit_articulation(template, category, R_root, found.t[0], points, scan_scale=scan_scale)
+
+
+__all__ = ["CELL_SHARES", "MIN_FACE_NORMALS", "UNITS", "Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid",
+           "metres_per_unit", "part_labels", "posed_sqdist", "search_from_faces"]

@@ -16,8 +16,9 @@ from scipy.spatial.transform import Rotation
 
 from opalign.categories import get_category
 from opalign.errors import BadInputError
-from opalign.train.template import (COARSE_STATES, PartTemplate, build_template, fit_articulation, part_labels,
-                                    posed_sqdist)
+from opalign.train.boxframe import normal_rows, surface_normals
+from opalign.train.template import (COARSE_STATES, MIN_FACE_NORMALS, PartTemplate, build_template, fit_articulation,
+                                    part_labels, posed_sqdist, search_from_faces)
 
 
 def _box_surface(lo, hi, n, rng):
@@ -410,3 +411,31 @@ def test_template_cells_are_those_enough_scans_share(scans, share, seed):
     kept = _thin(chunks, cell, 10**6, rng, share)
     got = [tuple(k) for k in np.floor(kept.astype(np.float64) / cell).astype(np.int64)]
     assert len(got) == len(set(got)) and set(got) == expected
+
+
+@settings(max_examples=8, deadline=None)
+@given(side=st.sampled_from(["left", "right"]), opening=st.floats(0.4, 1.6), turn_deg=st.floats(10.0, 40.0),
+       sign=st.sampled_from([-1.0, 1.0]), seed=st.integers(0, 1000))
+def test_the_search_from_the_roots_faces_brings_a_root_turned_about_the_vertical_back(side, opening, turn_deg, sign,
+                                                                                       seed):
+    rng = np.random.default_rng(seed)
+    cat = get_category("washer")
+    state = -opening if side == "left" else opening
+    door = _rotate(WASHER_DOOR, Y, HINGES[side], state)
+    R, t = Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
+    x, labels = _observe([WASHER_BODY, door], R, t, rng)
+    # The root turned about its up axis, as a network reading the door's face for the front turns it.
+    R_off = R @ Rotation.from_rotvec(sign * np.radians(turn_deg) * Y).as_matrix()
+    found = fit_articulation(WASHER, cat, R_off, t, x)
+    normals = surface_normals(x)
+    again = search_from_faces(WASHER, cat, found, x, *normals)
+    assert np.degrees(Rotation.from_matrix(again.R[0] @ R.T).magnitude()) < 2.0
+    step = max(np.ptp(span) for span in WASHER.states[0]) / (COARSE_STATES - 1)
+    assert again.states[0] == pytest.approx(state, abs=step)
+    assert np.mean(again.labels == labels) > 0.95
+    # Without the root's points to read faces off, the search stays as it was.
+    unlabelled = dataclasses.replace(found, labels=np.ones_like(found.labels))
+    assert search_from_faces(WASHER, cat, unlabelled, x, *normals) is unlabelled
+    few = np.ones_like(found.labels)
+    few[normal_rows(len(x))[:MIN_FACE_NORMALS - 1]] = 0
+    assert search_from_faces(WASHER, cat, dataclasses.replace(found, labels=few), x, *normals).R is found.R
