@@ -43,12 +43,13 @@ from training scans with GT, what the paper's evaluation fixes:
   shares of the training scans put points in (:data:`opalign.train.template.CELL_SHARES`); a
   more elaborate build is kept where its cross-validated figures are better
   (:data:`MIN_TEMPLATE_GAIN`);
-- the root's faces (:func:`opalign.train.template.search_from_faces`): after the search, the root part's frame snapped onto
-  the visible faces of the points the search gave the root alone, and the search run again
-  from there. The box frame above sees every point, and a part's face seen larger than the
-  box's (a safe's door wide open, a suitcase's lid) pulls it to the part's angle; the search's
-  labels leave the part out. Kept only where instance-grouped cross-validation says it lowers
-  the mean part rotation error (by :data:`MIN_ROOT_FACES_GAIN_DEG`);
+- the root's faces (:func:`opalign.train.template.search_from_faces`): after the search, the
+  root part's frame snapped onto the visible faces of the points the search gave the root
+  alone, and the search run again from there. The box frame above sees every point, and a
+  part's face seen larger than the box's (a safe's door wide open, a suitcase's lid) pulls it
+  to the part's angle; the search's labels leave the part out. Kept only where instance-grouped
+  cross-validation says it lowers the mean part rotation error (by
+  :data:`MIN_ROOT_FACES_GAIN_DEG`);
 - last, the state correction (:mod:`opalign.train.states`): per joint, the line from the
   states predict outputs to the training scans' GT states, which undoes the search's pull
   toward the middle of the range, each joint's kept where cross-validation says it lowers the
@@ -137,9 +138,9 @@ MIN_TEMPLATE_GAIN = 1.0
 #: gave 4.26 -> 3.86 degrees.
 MIN_STATE_CORRECTION_GAIN_DEG, MIN_STATE_CORRECTION_GAIN_M = 0.25, 0.001
 #: Cross-validated drop of the mean part rotation error (degrees) that keeps the root's faces
-#: (:func:`opalign.train.template.search_from_faces`): on 60 test scans of each shipped model, the suitcase's went from 6.47 to
-#: 4.73, the safe's from 18.48 to 16.27, the oven's from 11.34 to 10.74, where the drawer's
-#: rose (a turn of 90 degrees, which faces cannot tell).
+#: (:func:`opalign.train.template.search_from_faces`): on 60 test scans of each shipped model,
+#: the suitcase's went from 6.47 to 4.73, the safe's from 18.48 to 16.27, the oven's from 11.34
+#: to 10.74, where the drawer's rose (a turn of 90 degrees, which faces cannot tell).
 MIN_ROOT_FACES_GAIN_DEG = 0.5
 
 
@@ -265,9 +266,10 @@ class NetCalibration:
     state_correction: the line per joint that predict takes its states through
         (:mod:`opalign.train.states`), or None (not kept, or a model calibrated before it).
     root_faces: whether predict snaps the root onto the faces of the points the search gave
-        it and searches again from there (:func:`opalign.train.template.search_from_faces`; False for a model calibrated
-        before it); root_faces_cross_validated: the cross-validated mean part rotation error
-        (degrees) without it and with it, or None (not tried).
+        it and searches again from there (:func:`opalign.train.template.search_from_faces`;
+        False for a model calibrated before it); root_faces_cross_validated: the
+        cross-validated mean part rotation error (degrees) without it and with it, or None (not
+        tried).
     """
 
     parts: Calibration
@@ -1178,11 +1180,11 @@ def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_g
 
 def _fit_root_faces(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
                     fold: np.ndarray, seed: int) -> tuple[bool, list | None]:
-    """(whether predict takes the root's faces, :func:`opalign.train.template.search_from_faces`; the training scans' mean part
-    rotation error without and with them, degrees, or None where predict takes no search's
-    poses): each scan searched with a template built without its fold (:func:`_held_out_parts`)
-    and scored as the evaluation scores it (:func:`_scored`); kept where the error drops by
-    :data:`MIN_ROOT_FACES_GAIN_DEG`."""
+    """(whether predict takes the root's faces, :func:`opalign.train.template.search_from_faces`;
+    the training scans' mean part rotation error without and with them, degrees, or None where
+    predict takes no search's poses): each scan searched with a template built without its fold
+    (:func:`_held_out_parts`) and scored as the evaluation scores it (:func:`_scored`); kept
+    where the error drops by :data:`MIN_ROOT_FACES_GAIN_DEG`."""
     if cal.template is None or not cal.template.use_poses:
         return False, None
     figures = []
@@ -1258,6 +1260,6 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
 
 
 __all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
-           "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration",
-           "OTHER_MODE_DEG", "Observation", "SecondMode", "assemble", "calibrate_net", "calibrated_parts",
-           "fit_last_steps", "observe", "posed_parts"]
+           "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_DEG",
+           "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration", "OTHER_MODE_DEG", "Observation", "SecondMode", "assemble",
+           "calibrate_net", "calibrated_parts", "fit_last_steps", "observe", "posed_parts"]

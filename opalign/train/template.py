@@ -13,6 +13,9 @@ start from the best pair of their coarse states (:func:`opalign.kernels.grid.pai
 with several joints each is searched twice in turn, so that the moving parts settle together.
 Where the calibration says so, the cost holds a prior on the states too (``state_prior``): a
 part that shows few points is otherwise put at whatever state hides it.
+Where the calibration says so, the search runs again from the root turned onto the faces of
+the points it gave the root (:func:`search_from_faces`): a part's face seen larger than the
+root's turns a frame read off every point toward the part's angle.
 Each observed point then takes the label of the part that explains it best, a moving part only
 where it is nearer by a calibrated margin (:func:`part_labels`): a template pooled over
 instances blurs each moving part into the space that other instances' root parts fill, so that
@@ -550,5 +553,5 @@ def search_from_faces(template: PartTemplate, category: Category, found: Articul
     return fit_articulation(template, category, R_root, found.t[0], points, scan_scale=scan_scale)
 
 
-__all__ = ["CELL_SHARES", "MIN_FACE_NORMALS", "UNITS", "Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid",
-           "metres_per_unit", "part_labels", "posed_sqdist", "search_from_faces"]
+__all__ = ["CELL_SHARES", "MIN_FACE_NORMALS", "UNITS", "Articulation", "PartTemplate", "build_template",
+           "fit_articulation", "part_grid", "metres_per_unit", "part_labels", "posed_sqdist", "search_from_faces"]
