@@ -62,6 +62,18 @@ def _test_dir(work: Path, category: str, num: int) -> Path:
     return folder
 
 
+def equivalent_cli(config) -> str:
+    """The `opalign train` line that trains ``config`` (a TrainConfig) again with this version's
+    defaults: its fields that differ from them in --config."""
+    from opalign.train.config import TrainConfig
+
+    default = TrainConfig(config.category).to_dict()
+    overrides = {k: v for k, v in config.to_dict().items()
+                 if k not in ("category", "seed", "iterations", "time_limit_s") and v != default[k]}
+    return (f"opalign train --category {config.category} --seed {config.seed} --iterations {config.iterations} "
+            f"--time-limit 0" + (f" --config '{json.dumps(overrides)}'" if overrides else ""))
+
+
 def train_category(category: str, args, log: logging.Logger) -> dict:
     from opalign.train.config import TrainConfig
     from opalign.train.loop import train_model
@@ -83,9 +95,7 @@ def train_category(category: str, args, log: logging.Logger) -> dict:
         "category": category,
         "opalign_version": __version__,
         "command": command,
-        "equivalent_cli": f"opalign train --category {category} --seed {config.seed} "
-                          f"--iterations {config.iterations} --time-limit 0"
-                          + (f" --config '{json.dumps(overrides)}'" if overrides else ""),
+        "equivalent_cli": equivalent_cli(config),
         "seed": config.seed,
         "data": result.source,
         "iterations": config.iterations,
@@ -148,16 +158,11 @@ def ship_trained(category: str, path: str, args, log: logging.Logger) -> dict:
     if method.category != category:
         raise SystemExit(f"{path}: a {method.category} model, not a {category} one")
     config = TrainConfig.from_dict(made["config"])
-    default = TrainConfig(category).to_dict()
-    overrides = {k: v for k, v in config.to_dict().items()
-                 if k not in ("category", "seed", "iterations", "time_limit_s") and v != default[k]}
-    equivalent = (f"opalign train --category {category} --seed {config.seed} --iterations {config.iterations} "
-                  f"--time-limit 0" + (f" --config '{json.dumps(overrides)}'" if overrides else ""))
     model = Path(args.work) / f"{category}.pt"
     shutil.copyfile(path, model)
     log.info("%s: shipping %s (%s)", category, path, made["command"])
     record = {"method": "opalign", "category": category, "opalign_version": __version__,
-              "command": made["command"], "equivalent_cli": equivalent,
+              "command": made["command"], "equivalent_cli": equivalent_cli(config),
               **{key: made[key] for key in ("seed", "data", "iterations", "steps", "wall_time_s", "config")}}
     return score_and_ship(category, model, method.calibration_, record, args)
 

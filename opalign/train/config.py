@@ -67,7 +67,13 @@ class TrainConfig:
     noise:           standard deviation of the Gaussian jitter added after the random rotation.
     outliers / outlier_spread: the share of each cloud's points moved off by a further Gaussian
                      offset of ``outlier_spread`` metres per coordinate, as a sensor's stray
-                     returns (0: none; the generated scans hold flying pixels already).
+                     returns (0: none; the generated scans hold flying pixels already). 3 % by
+                     default: on the 200-scan test split with 3 % stray points, the suitcase's
+                     part rotation error went from 5.68 to 3.59 degrees, the washer's from 11.20
+                     to 8.97, the laptop's from 23.38 to 9.89, and on clean scans the suitcase's
+                     from 4.26 to 3.45 and the drawer's from 6.05 to 5.00, where the laptop's
+                     rose from 3.78 to 4.59 (docs/limitations.md). A config written before the
+                     field had none.
     checkpoint_every: steps between training checkpoints (0: none until the end).
     time_limit_s:    wall-clock budget of the whole run (data, training, calibration); the
                      training loop stops early when it would overrun it (None: no limit).
@@ -93,7 +99,7 @@ class TrainConfig:
     num_instances: int = 50
     pool_points: int = 2048
     noise: float = 1e-3
-    outliers: float = 0.0
+    outliers: float = 0.03
     outlier_spread: float = 0.1
     checkpoint_every: int = 100
     time_limit_s: float | None = 40 * 60.0
@@ -152,7 +158,8 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
         check_fields(cls, data, "training config")
-        return cls(**data)
+        # A config written before the stray points existed trained without them.
+        return cls(**{"outliers": 0.0, **data})
 
     def same_curve_as(self, other: "TrainConfig") -> list[str]:
         """Names of the fields that differ and change the loss curve (all but the run's length,

@@ -61,7 +61,7 @@ def test_step_batch_is_the_rotated_jittered_normalised_pool_sample(laptop_set):
 
 def test_outliers_move_their_share_of_the_points_and_leave_the_other_draws_alone(laptop_set):
     pools = laptop_set.pools
-    config = tiny(batch_size=8, noise=1e-3)
+    config = tiny(batch_size=8, noise=1e-3, outliers=0.0)
     plain = step_draws(config, 5, *pools.shape[:2])
     stray = step_draws(config.replace(outliers=0.2, outlier_spread=0.3), 5, *pools.shape[:2])
     for name in ("which", "rows", "R"):
@@ -72,6 +72,11 @@ def test_outliers_move_their_share_of_the_points_and_leave_the_other_draws_alone
     assert np.std(stray.noise[moved] - plain.noise[moved]) == pytest.approx(0.3, rel=0.1)
     with pytest.raises(BadInputError, match="outliers"):
         TrainConfig("laptop", outliers=1.5)
+    # 3 % by default; a config recorded before the field existed trained without stray points.
+    assert TrainConfig("laptop").outliers == 0.03
+    older = {k: v for k, v in TrainConfig("laptop").to_dict().items() if k != "outliers"}
+    assert TrainConfig.from_dict(older).outliers == 0.0
+    assert TrainConfig.from_dict(TrainConfig("laptop").to_dict()) == TrainConfig("laptop")
 
 
 def test_step_batch_slices_of_a_distributed_run_make_the_global_batch(laptop_set):
