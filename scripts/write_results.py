@@ -75,26 +75,30 @@ def main() -> None:
             run(gen)
             (split_dir / ".complete").write_text(time.strftime("%Y-%m-%d %H:%M:%S\n"))
         for method in args.methods.split(","):
-            out = data / "eval" / method / category
-            cmd = [str(BIN), "evaluate", "--model", category, "--data", str(split_dir), "--method",
-                   method, "--out", str(out)]
-            commands.append(" ".join(["opalign", *cmd[1:]]))
-            if args.force or not (out / "summary.json").exists():
-                run(cmd)
-            summary = json.loads((out / "summary.json").read_text())
+            summary, cmd = evaluated(method, category, split_dir, data / "eval" / method / category, [], args,
+                                     commands)
             summaries.setdefault(method, []).append(summary)
             record_figures(method, category, summary, cmd)
             if args.robustness:
                 for name, flags in ROBUSTNESS:
-                    noisy = data / "eval" / f"{method}-{name}" / category
-                    cmd = [str(BIN), "evaluate", "--model", category, "--data", str(split_dir), "--method",
-                           method, "--out", str(noisy), *flags]
-                    commands.append(" ".join(["opalign", *cmd[1:]]))
-                    if args.force or not (noisy / "summary.json").exists():
-                        run(cmd)
-                    robust.setdefault((method, category), {})[name] = json.loads((noisy / "summary.json").read_text())
+                    robust.setdefault((method, category), {})[name] = evaluated(
+                        method, category, split_dir, data / "eval" / f"{method}-{name}" / category, flags, args,
+                        commands)[0]
     ablation = run_ablation(args, data, commands) if args.ablation else []
     write_markdown(summaries, ablation, commands, args, robust)
+
+
+def evaluated(method: str, category: str, split_dir: Path, out: Path, flags: list[str], args,
+              commands: list[str]) -> tuple[dict, list[str]]:
+    """(the summary, the command) of `opalign evaluate` of the shipped ``category`` model of
+    ``method`` on ``split_dir`` with ``flags``, written to ``out``: run where its summary is not
+    there yet (or --force), its command listed in ``commands`` either way."""
+    cmd = [str(BIN), "evaluate", "--model", category, "--data", str(split_dir), "--method", method,
+           "--out", str(out), *flags]
+    commands.append(" ".join(["opalign", *cmd[1:]]))
+    if args.force or not (out / "summary.json").exists():
+        run(cmd)
+    return json.loads((out / "summary.json").read_text()), cmd
 
 
 #: The heading of the --robustness section.

@@ -1,4 +1,5 @@
-"""Data: scan files (io), the in-memory scan record (scan), normalisation, synthetic generation."""
+"""Data: scan files (io), the in-memory scan record (scan), normalisation, sensor noise (noise),
+synthetic generation."""
 
 from __future__ import annotations
 

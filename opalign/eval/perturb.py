@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..data.noise import add_stray_returns
 from ..errors import BadInputError
 
 __all__ = ["Perturbation"]
@@ -52,9 +53,7 @@ class Perturbation:
             return points
         rng = np.random.default_rng([self.seed, int(index)])
         out = points + rng.normal(0.0, self.jitter_m, points.shape) if self.jitter_m else points.copy()
-        stray = rng.random(len(points)) < self.outlier_share
-        out[stray] += rng.normal(0.0, self.outlier_spread_m, (int(stray.sum()), 3))
-        return out
+        return add_stray_returns(out, rng, self.outlier_share, self.outlier_spread_m)
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -65,6 +65,8 @@ def evaluate_dir(
     With a ``perturbation``, each scan's points are perturbed (seeded by its place in the sorted
     list) before the method sees them, and the summary says how."""
     paths = list_scans(data_dir)
+    if perturbation is not None and perturbation.is_identity:
+        perturbation = None
     result = Evaluation()
     predict_s = 0.0
     for index, path in enumerate(wrap(paths, len(paths)) if wrap else paths):
@@ -72,7 +74,7 @@ def evaluate_dir(
             scan = read_scan(path)
             if scan.gt is None:
                 raise BadInputError("has no ground truth to score against", path)
-            if perturbation is not None and not perturbation.is_identity:
+            if perturbation is not None:
                 scan = dataclasses.replace(scan, points=perturbation.apply(scan.points, index))
             start = time.perf_counter()
             pred = predict_scan(method, scan)
@@ -90,7 +92,7 @@ def evaluate_dir(
         num_failed=len(result.failures),
         fps=len(result.rows) / predict_s if predict_s > 0 else None,
     )
-    if perturbation is not None and not perturbation.is_identity:
+    if perturbation is not None:
         summary["perturbation"] = perturbation.to_dict()
     result.summary = summary
     return result

@@ -24,6 +24,7 @@ from typing import Iterator, NamedTuple, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..data.noise import add_stray_returns
 from ..data.normalise import MEAN_RADIUS, Normalisation, sample_indices
 from ..data.scan import Scan
 from ..errors import BadInputError
@@ -170,8 +171,7 @@ def step_draws(config: TrainConfig, step: int, num_pools: int, pool_size: int) -
     noise = rng.normal(scale=config.noise, size=(B, N, 3))
     if config.outliers > 0:
         # Drawn after the rest, so that a run without outliers keeps its draws.
-        stray = rng.random((B, N)) < config.outliers
-        noise[stray] += rng.normal(scale=config.outlier_spread, size=(int(stray.sum()), 3))
+        add_stray_returns(noise, rng, config.outliers, config.outlier_spread)
     return StepDraws(which, rows, R, noise)
 
 

@@ -39,7 +39,7 @@ from ..categories import PRISMATIC, Category
 from ..errors import BadInputError
 from ..kernels.grid import NearestGrid, pair_costs
 from ..kernels.joints import rodrigues
-from .boxframe import face_frames, normal_rows
+from .boxframe import align_to_faces, normal_rows
 
 #: Fewest of the observed points' normals in the root part that :func:`search_from_faces` reads
 #: the root's faces from.
@@ -536,8 +536,8 @@ def search_from_faces(template: PartTemplate, category: Category, found: Articul
                       normals: np.ndarray, flatness: np.ndarray, scan_scale: float = 1.0) -> Articulation:
     """The search (:func:`fit_articulation`, the root not refined) from the root part of ``found``,
     the search's result on ``points`` (n, 3), turned onto the faces of the points it labelled
-    root: :func:`opalign.train.boxframe.face_frames` of their normals, the frame nearest to the
-    root's, its position kept. normals (m, 3), flatness (m,): the points'
+    root: :func:`opalign.train.boxframe.align_to_faces` of their normals, the frame nearest to
+    the root's, its position kept. normals (m, 3), flatness (m,): the points'
     :func:`opalign.train.boxframe.surface_normals`, at their even subset
     :func:`opalign.train.boxframe.normal_rows`. A face seen larger than the root's (a safe's door
     wide open, a suitcase's lid) pulls a frame read off every point to the part's angle; the
@@ -547,7 +547,7 @@ def search_from_faces(template: PartTemplate, category: Category, found: Articul
     mine = found.labels[normal_rows(len(points), len(normals))] == 0
     if mine.sum() < MIN_FACE_NORMALS:
         return found
-    R_root = face_frames(found.R[0], normals[mine], flatness[mine])[0]
+    R_root = align_to_faces(found.R[0], normals[mine], flatness[mine])
     if np.array_equal(R_root, found.R[0]):
         return found
     return fit_articulation(template, category, R_root, found.t[0], points, scan_scale=scan_scale)
