@@ -3,7 +3,7 @@
     .venv/bin/python scripts/train_models.py [--categories laptop,...] [--work build/opalign_models]
                                              [--iterations N] [--test-scans 100] [--force]
                                              [--loss JSON] [--net JSON] [--recalibrate]
-                                             [--last-steps] [--ship MODEL.pt]
+                                             [--last-steps] [--rescore] [--ship MODEL.pt]
 
 Per category: generate the training scans in memory (seed 0), train, calibrate (the only GT
 use), score on a generated test split, then copy the model to
@@ -15,7 +15,9 @@ nothing: it calibrates the shipped categories' models (kept in the work folder) 
 version's calibration and scores them again. ``--last-steps`` refits only the calibration's
 last steps, the search again from the root's faces and the state correction
 (:mod:`opalign.train.states`), on the same training scans, the rest of the shipped calibration
-kept, and scores the models again. ``--ship MODEL.pt`` trains
+kept, and scores the models again. ``--rescore`` changes no model: it scores the shipped ones
+again with this version's predict (after a change there, such as the stray-return filter) and
+rewrites their records' test figures. ``--ship MODEL.pt`` trains
 nothing: it scores a model that ``opalign train`` wrote (its category's, the one category given)
 and ships it with a record made from the model's own (its command, config, steps, wall time).
 
@@ -146,6 +148,18 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     return score_and_ship(category, model, calibration, record, args)
 
 
+def rescore(category: str, args, log: logging.Logger) -> dict:
+    """Score the shipped model of ``category`` again with this version's predict, its network and
+    calibration as they are, and rewrite its record's test figures."""
+    from opalign.methods.opalign import OPAlignMethod
+
+    model = Path(args.out) / f"{category}.pt"
+    record = json.loads((Path(args.out) / f"{category}.json").read_text())
+    record["rescored"] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv])}
+    log.info("%s: scoring again (test rotation was %.2f deg)", category, record["test"]["rot_err_deg"])
+    return score_and_ship(category, model, OPAlignMethod.load(str(model)).calibration_, record, args)
+
+
 def ship_trained(category: str, path: str, args, log: logging.Logger) -> dict:
     """Score the model ``opalign train`` wrote at ``path`` and ship it, its record built from the
     model's own: the command that made it, and the `opalign train` line that trains its config
@@ -208,6 +222,8 @@ def main() -> None:
     parser.add_argument("--last-steps", action="store_true",
                         help="fit the shipped categories' root faces and state corrections again, the rest of their "
                              "calibration kept")
+    parser.add_argument("--rescore", action="store_true",
+                        help="score the shipped categories' models again with this version's predict, no model changed")
     parser.add_argument("--ship", metavar="MODEL.pt",
                         help="score and ship this model that `opalign train` wrote (one category), no training")
     parser.add_argument("--loss", help="JSON object of LossConfig fields, merged into the default recipe's")
@@ -230,6 +246,11 @@ def main() -> None:
             continue
         out = Path(args.out)
         shipped = (out / f"{category}.pt").exists() and (out / f"{category}.json").exists()
+        if args.rescore:
+            if shipped:
+                record = rescore(category, args, log)
+                log.info("%s: test rotation now %.2f deg", category, record["test"]["rot_err_deg"])
+            continue
         if args.recalibrate or args.last_steps:
             if shipped:
                 _calibrate_again(category, args, log, "recalibrated" if args.recalibrate else "last_steps_refitted")

@@ -79,7 +79,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..categories import PRISMATIC, Category, get_category
-from ..data.normalise import Normalisation, sample_indices
+from ..data.normalise import Normalisation
+from ..data.strays import sample_without_strays
 from ..errors import BadInputError
 from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
 from ..eval.metrics import best_permutation, direction_error_deg, matched_part_ious, rotation_error_deg
@@ -167,10 +168,11 @@ class Observation:
 
 
 def observe(net, points: np.ndarray, num_points: int, seed: int) -> Observation:
-    """Sample ``num_points`` of ``points`` (N, 3) (seeded, :func:`sample_indices`), normalise
-    the sample as training normalises its clouds, and run ``net.predict`` on it."""
+    """Sample ``num_points`` of ``points`` (N, 3), stray returns left out (seeded,
+    :func:`opalign.data.strays.sample_without_strays`), normalise the sample as training
+    normalises its clouds, and run ``net.predict`` on it."""
     start = time.perf_counter()
-    rows = sample_indices(points.shape[0], num_points, seed)
+    rows = sample_without_strays(points, num_points, seed)
     sample = np.asarray(points[rows], dtype=np.float64)
     norm = Normalisation.from_points(sample)
     points_norm = norm.to_norm(sample).astype(np.float32)

@@ -59,7 +59,8 @@ def _pose_arrays(pred):
 @pytest.mark.parametrize("which", [0, 7, 33])
 def test_a_moved_scaled_copy_gives_the_moved_scaled_prediction(fitted, laptop_test, which):
     """x -> s g x + u with g one of the 60 rotations the backbone is exactly equivariant to: the
-    sample is the same points (sampling reads only the count), normalisation takes s and u out,
+    sample is the same points (sampling reads the count, and the stray filter scores that scale
+    with the scan), normalisation takes s and u out,
     so parts, joints and labels move with the scan (float32 round-off apart)."""
     points = laptop_test[0].points
     g = icosahedral_rotations().astype(np.float64)[which]
@@ -150,3 +151,29 @@ def test_a_missing_model_file_is_bad_input(tmp_path):
         OPAlignMethod.load(str(tmp_path / "absent.pt"))
     with pytest.raises(BadInputError, match="directory"):
         OPAlignMethod.load(str(tmp_path))
+
+
+def test_the_shipped_suitcase_reads_a_scan_with_stray_returns_as_the_clean_scan():
+    """5 % of the points moved off by 10 cm per coordinate (a sensor's stray returns), and a tenth
+    of those a metre or more: the network never samples the far ones, and parts and joint come
+    out within a few degrees of the clean scan's."""
+    from opalign.data import sample_scan
+    from opalign.data.io import read_scan
+    from opalign.data.noise import add_stray_returns
+    from opalign.eval.metrics import rotation_error_deg
+    from opalign.methods.registry import load_model
+    from opalign.train.calibrate import observe
+
+    method = load_model("opalign", "suitcase")
+    points = read_scan(sample_scan("suitcase")).points
+    clean = method.predict(points)
+    for seed in (0, 1):
+        rng = np.random.default_rng(seed)
+        noisy = add_stray_returns(points.copy(), rng, 0.05, 0.1)
+        far = rng.choice(len(points), len(points) // 200, replace=False)
+        noisy[far] += rng.choice([-1.0, 1.0], (len(far), 3)) * rng.uniform(1.0, 2.0, (len(far), 3))
+        assert not np.isin(observe(method.net_, noisy, method.num_points_, method.seed_).rows, far).any()
+        pred = method.predict(noisy)
+        R_clean, R_noisy = (np.stack([p.rotation for p in x.parts]) for x in (clean, pred))
+        assert rotation_error_deg(R_noisy, R_clean).max() < 3.0
+        assert pred.joints[0].state == pytest.approx(clean.joints[0].state, abs=0.1)

@@ -15,7 +15,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from opalign.categories import get_category
-from opalign.data.normalise import Normalisation, sample_indices
+from opalign.data.normalise import Normalisation
+from opalign.data.strays import sample_without_strays
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
 from opalign.errors import BadInputError
 from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, MIN_ROOT_FACES_GAIN_DEG, SEARCH_BIASES, STATE_PRIORS,
@@ -48,7 +49,7 @@ class StandIn:
         ``mode`` (R_rc, t_rc, perm) answers in another frame mode than the hidden one."""
         R_rc, t_rc, perm = (self.R_rc, self.t_rc, self.perm) if mode is None else mode
         perm = np.asarray(perm)
-        sample = points[sample_indices(points.shape[0], NUM_POINTS, SEED)]
+        sample = points[sample_without_strays(points, NUM_POINTS, SEED)]
         norm = Normalisation.from_points(sample)
         key = norm.to_norm(sample).astype(np.float32).tobytes()
         P = len(perm)
@@ -60,7 +61,7 @@ class StandIn:
             R_net[perm[p]], t_net[perm[p]] = R_cam_rec, t_cam_rec
         d = gt.joint_directions[0]
         tilt = Rotation.from_rotvec(np.radians(self.direction_noise) * _unit(np.cross(d, self.rng.normal(size=3))))
-        labels_gt = gt.labels[rows][sample_indices(points.shape[0], NUM_POINTS, SEED)]
+        labels_gt = gt.labels[rows][sample_without_strays(points, NUM_POINTS, SEED)]
         self.answers[key] = SimpleNamespace(
             R_cam_part=R_net, t_cam_part=t_net,
             joint_parent=np.array([perm[0]]), joint_child=np.array([perm[1]]),
@@ -345,7 +346,7 @@ def test_the_search_takes_over_where_the_part_level_sees_no_lid(laptop_train_30,
 
 def observe_input(scan):
     """The normalised cloud that ``observe`` feeds the network for this scan."""
-    sample = scan.points[sample_indices(scan.points.shape[0], NUM_POINTS, SEED)]
+    sample = scan.points[sample_without_strays(scan.points, NUM_POINTS, SEED)]
     return Normalisation.from_points(sample).to_norm(sample).astype(np.float32)
 
 
