@@ -3,7 +3,7 @@
     .venv/bin/python scripts/train_models.py [--categories laptop,...] [--work build/opalign_models]
                                              [--iterations N] [--test-scans 100] [--force]
                                              [--loss JSON] [--net JSON] [--recalibrate]
-                                             [--last-steps] [--rescore] [--ship MODEL.pt]
+                                             [--last-steps] [--strays] [--ship MODEL.pt]
 
 Per category: generate the training scans in memory (seed 0), train, calibrate (the only GT
 use), score on a generated test split, then copy the model to
@@ -15,9 +15,11 @@ nothing: it calibrates the shipped categories' models (kept in the work folder) 
 version's calibration and scores them again. ``--last-steps`` refits only the calibration's
 last steps, the search again from the root's faces and the state correction
 (:mod:`opalign.train.states`), on the same training scans, the rest of the shipped calibration
-kept, and scores the models again. ``--rescore`` changes no model: it scores the shipped ones
-again with this version's predict (after a change there, such as the stray-return filter) and
-rewrites their records' test figures. ``--ship MODEL.pt`` trains
+kept, and scores the models again. ``--strays`` chooses again, for each shipped model, whether
+predict leaves stray returns out of its sample (:mod:`opalign.data.strays`; a calibration fitted
+since does, one fitted before did not): on a validation split (generated with seed 1, not the
+test split's 0), clean and with 3 % stray points, the setting with the lower sum of the two mean
+rotation errors; then it scores the model on the test split. ``--ship MODEL.pt`` trains
 nothing: it scores a model that ``opalign train`` wrote (its category's, the one category given)
 and ships it with a record made from the model's own (its command, config, steps, wall time).
 
@@ -148,16 +150,46 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     return score_and_ship(category, model, calibration, record, args)
 
 
-def rescore(category: str, args, log: logging.Logger) -> dict:
-    """Score the shipped model of ``category`` again with this version's predict, its network and
-    calibration as they are, and rewrite its record's test figures."""
+#: What ``--strays`` chooses on: the validation split's seed and the stray points' share.
+VALIDATION_SEED, VALIDATION_STRAYS = 1, 0.03
+
+
+def choose_strays(category: str, args, log: logging.Logger) -> dict:
+    """Whether the shipped model of ``category`` drops stray returns from its sample: the setting
+    whose mean rotation errors on the validation split, clean plus with VALIDATION_STRAYS of the
+    points stray, sum lower; the model shipped with it and scored on the test split."""
+    import dataclasses
+
+    from opalign.data.generate import generate_dataset
+    from opalign.eval.perturb import Perturbation
+    from opalign.eval.runner import evaluate_dir
     from opalign.methods.opalign import OPAlignMethod
 
-    model = Path(args.out) / f"{category}.pt"
-    record = json.loads((Path(args.out) / f"{category}.json").read_text())
-    record["rescored"] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv])}
-    log.info("%s: scoring again (test rotation was %.2f deg)", category, record["test"]["rot_err_deg"])
-    return score_and_ship(category, model, OPAlignMethod.load(str(model)).calibration_, record, args)
+    folder = Path(args.work) / "validation" / category
+    stamp = folder / f".complete-{args.test_scans}"
+    if not stamp.exists():
+        generate_dataset(category, args.test_scans, folder, seed=VALIDATION_SEED, split="test", workers=2)
+        stamp.touch()
+    out = Path(args.out)
+    method = OPAlignMethod.load(str(out / f"{category}.pt"))
+    figures = {}
+    for drop in (False, True):
+        method.calibration_ = dataclasses.replace(method.calibration_, drop_strays=drop)
+        figures["on" if drop else "off"] = [
+            round(float(evaluate_dir(method, str(folder), perturbation=noise).summary["rot_err_deg"]), 3)
+            for noise in (None, Perturbation(outlier_share=VALIDATION_STRAYS))]
+    drop = sum(figures["on"]) < sum(figures["off"])
+    method.calibration_ = dataclasses.replace(method.calibration_, drop_strays=drop)
+    model = Path(args.work) / f"{category}.pt"
+    method.save(str(model))
+    log.info("%s: drop strays %s (rotation clean, %g stray: %s)", category, drop, VALIDATION_STRAYS, figures)
+    record = json.loads((out / f"{category}.json").read_text())
+    record["strays_chosen"] = {
+        "opalign_version": __version__, "command": " ".join(["python", *sys.argv]), "drop_strays": drop,
+        "validation": f"opalign generate --category {category} --num {args.test_scans} --seed {VALIDATION_SEED} "
+                      f"--split test",
+        "rotation_deg_clean_and_stray": figures}
+    return score_and_ship(category, model, method.calibration_, record, args)
 
 
 def ship_trained(category: str, path: str, args, log: logging.Logger) -> dict:
@@ -222,8 +254,8 @@ def main() -> None:
     parser.add_argument("--last-steps", action="store_true",
                         help="fit the shipped categories' root faces and state corrections again, the rest of their "
                              "calibration kept")
-    parser.add_argument("--rescore", action="store_true",
-                        help="score the shipped categories' models again with this version's predict, no model changed")
+    parser.add_argument("--strays", action="store_true",
+                        help="choose again on a validation split whether each shipped model drops stray returns")
     parser.add_argument("--ship", metavar="MODEL.pt",
                         help="score and ship this model that `opalign train` wrote (one category), no training")
     parser.add_argument("--loss", help="JSON object of LossConfig fields, merged into the default recipe's")
@@ -246,9 +278,9 @@ def main() -> None:
             continue
         out = Path(args.out)
         shipped = (out / f"{category}.pt").exists() and (out / f"{category}.json").exists()
-        if args.rescore:
+        if args.strays:
             if shipped:
-                record = rescore(category, args, log)
+                record = choose_strays(category, args, log)
                 log.info("%s: test rotation now %.2f deg", category, record["test"]["rot_err_deg"])
             continue
         if args.recalibrate or args.last_steps:

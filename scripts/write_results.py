@@ -289,6 +289,18 @@ def root_faces_table() -> list[str]:
     return lines
 
 
+def strays_table() -> list[str]:
+    """Whether each shipped model's predict leaves stray returns out of its sample, and the
+    validation figures it was chosen on, from its record."""
+    lines = ["| category | drops stray returns | mean part rotation error, clean / 3 % stray, without | with "
+             "(deg) |", "|---|---|---|"]
+    for category, c in _shipped_records("strays_chosen"):
+        off, on = (c["rotation_deg_clean_and_stray"][k] for k in ("off", "on"))
+        lines.append(f"| {category} | {'yes' if c['drop_strays'] else 'no'} | {off[0]:.2f} / {off[1]:.2f} | "
+                     f"{on[0]:.2f} / {on[1]:.2f} |")
+    return lines
+
+
 def _best(figures: dict, named) -> float:
     """The least of the figures whose way's name ``named(name)`` says; NaN where none is."""
     return min((v for k, v in figures.items() if named(k)), default=float("nan"))
@@ -357,6 +369,15 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "template built without its fold (docs/concepts.md). A category without the row was "
                   "calibrated before this step.", "",
                   *root_faces_table(), "",
+                  "## Stray returns left out of the sample", "",
+                  "Each opalign model's predict may replace the points of its 1024-point sample that lie "
+                  "far from every surface (the mean distance to their 8 nearest among 4096 further points "
+                  "of the scan over 6 times the median; docs/concepts.md). A calibration fitted since the "
+                  "filter fits on such samples; for the models calibrated before it, `scripts/"
+                  "train_models.py --strays` chose the setting whose mean part rotation errors, clean plus "
+                  "with 3 % of the points stray, sum lower on a validation split (100 scans generated with "
+                  "seed 1, not the test split's 0). Those validation figures:", "",
+                  *strays_table(), "",
                   "## The calibration's state correction", "",
                   "The states the articulation search finds regress toward the middle of their range "
                   "(its template is pooled over instances). Each opalign model's calibration fits, per "

@@ -69,3 +69,14 @@ def test_the_root_faces_table_says_where_each_model_searches_again(monkeypatch):
     monkeypatch.setattr(script, "_shipped_records", lambda key: iter(records[key]))
     lines = script.root_faces_table()
     assert lines[2:] == ["| safe | yes | 15.34 / 12.10 |", "| drawer | no | 7.00 / 7.40 |"]
+
+
+def test_the_strays_table_gives_the_choice_and_its_validation_figures(monkeypatch):
+    script = _script()
+    records = {"strays_chosen": [("oven", {"drop_strays": False, "rotation_deg_clean_and_stray":
+                                           {"off": [8.5, 9.8], "on": [11.2, 9.1]}}),
+                                 ("scissors", {"drop_strays": True, "rotation_deg_clean_and_stray":
+                                               {"off": [4.4, 62.05], "on": [4.4, 4.59]}})]}
+    monkeypatch.setattr(script, "_shipped_records", lambda key: iter(records[key]))
+    lines = script.strays_table()
+    assert lines[2:] == ["| oven | no | 8.50 / 9.80 | 11.20 / 9.10 |", "| scissors | yes | 4.40 / 62.05 | 4.40 / 4.59 |"]

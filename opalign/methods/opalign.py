@@ -110,7 +110,7 @@ class OPAlignMethod(Method):
         # One cloud is too small work for two threads (opalign.runtime), for the network and for
         # the articulation search's kernels alike; a CUDA network is unaffected.
         with single_threaded():
-            obs = observe(self.net_, points, self.num_points_, self.seed_)
+            obs = observe(self.net_, points, self.num_points_, self.seed_, self.calibration_.drop_strays)
             t0 = time.perf_counter()
             parts, joints, labels_sample = assemble(self.calibration_, self.category_spec, obs)
             t1 = time.perf_counter()

@@ -79,7 +79,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..categories import PRISMATIC, Category, get_category
-from ..data.normalise import Normalisation
+from ..data.normalise import Normalisation, sample_indices
 from ..data.strays import sample_without_strays
 from ..errors import BadInputError
 from ..eval.calibration import Calibration, apply_calibration, calibrate_parts
@@ -167,12 +167,13 @@ class Observation:
         return surface_normals(self.sample)
 
 
-def observe(net, points: np.ndarray, num_points: int, seed: int) -> Observation:
-    """Sample ``num_points`` of ``points`` (N, 3), stray returns left out (seeded,
-    :func:`opalign.data.strays.sample_without_strays`), normalise the sample as training
-    normalises its clouds, and run ``net.predict`` on it."""
+def observe(net, points: np.ndarray, num_points: int, seed: int, drop_strays: bool = True) -> Observation:
+    """Sample ``num_points`` of ``points`` (N, 3) (seeded; :func:`sample_indices`, or where
+    ``drop_strays`` :func:`opalign.data.strays.sample_without_strays`), normalise the sample as
+    training normalises its clouds, and run ``net.predict`` on it."""
     start = time.perf_counter()
-    rows = sample_without_strays(points, num_points, seed)
+    rows = (sample_without_strays(points, num_points, seed) if drop_strays
+            else sample_indices(len(points), num_points, seed))
     sample = np.asarray(points[rows], dtype=np.float64)
     norm = Normalisation.from_points(sample)
     points_norm = norm.to_norm(sample).astype(np.float32)
@@ -272,6 +273,11 @@ class NetCalibration:
         False for a model calibrated before it); root_faces_cross_validated: the
         cross-validated mean part rotation error (degrees) without it and with it, or None (not
         tried).
+    drop_strays: whether the network's sample leaves stray returns out
+        (:func:`opalign.data.strays.sample_without_strays`), at predict and in any fit of this
+        calibration again; a calibration fits on such samples, and a model calibrated before the
+        filter takes its plain sample unless its choice was made again (scripts/train_models.py
+        --strays).
     """
 
     parts: Calibration
@@ -288,6 +294,7 @@ class NetCalibration:
     state_correction: StateCorrection | None = None
     root_faces: bool = False
     root_faces_cross_validated: list | None = None
+    drop_strays: bool = True
 
     def to_dict(self) -> dict:
         return {
@@ -305,6 +312,7 @@ class NetCalibration:
             "state_correction": None if self.state_correction is None else self.state_correction.to_dict(),
             "root_faces": bool(self.root_faces),
             "root_faces_cross_validated": self.root_faces_cross_validated,
+            "drop_strays": bool(self.drop_strays),
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
@@ -357,9 +365,11 @@ class NetCalibration:
         if faces is not None and len(faces) != 2:
             raise BadInputError("not a calibration of the opalign method (root_faces_cross_validated "
                                 "holds two figures)")
-        # Models calibrated before the root's faces existed searched once.
+        # Models calibrated before the root's faces existed searched once, and before the stray
+        # filter sampled plainly.
         return cls(parts, labels, source, axes, pivots, errors, second, template, views,
-                   bool(obj.get("box_frame", False)), figures, states, bool(obj.get("root_faces", False)), faces)
+                   bool(obj.get("box_frame", False)), figures, states, bool(obj.get("root_faces", False)), faces,
+                   bool(obj.get("drop_strays", False)))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -1001,13 +1011,13 @@ def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, s
     return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed, units, cell_share)
 
 
-def _observed(net, scans: Sequence, num_points: int, seed: int, on_scan: Callable[[], None] | None = None
-              ) -> tuple[list, list, np.ndarray]:
+def _observed(net, scans: Sequence, num_points: int, seed: int, on_scan: Callable[[], None] | None = None,
+              drop_strays: bool = True) -> tuple[list, list, np.ndarray]:
     """(each training scan's :func:`observe`, its sample's GT labels (n,), the scans' GT part
     rotations (S, P, 3, 3)); ``on_scan`` is called after each scan's prediction."""
     observations, labels_gt = [], []
     for scan in scans:
-        obs = observe(net, scan.points, num_points, seed)
+        obs = observe(net, scan.points, num_points, seed, drop_strays)
         observations.append(obs)
         labels_gt.append(np.asarray(scan.gt.labels)[scan.rows[obs.rows]])
         if on_scan is not None:
@@ -1251,7 +1261,7 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
     faces (where it has a template), then the state correction; for a model calibrated before
     them."""
     cat = get_category(category)
-    observations, labels_gt, R_gt = _observed(net, scans, num_points, seed)
+    observations, labels_gt, R_gt = _observed(net, scans, num_points, seed, drop_strays=calibration.drop_strays)
     fold = _instance_folds(scans, seed)[1]
     if len(np.unique(fold)) < 2:
         raise BadInputError("the last steps are cross-validated: they need scans of several instances")

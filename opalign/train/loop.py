@@ -375,7 +375,8 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
 def calibration_records(calibration) -> dict:
     """The record entries of a calibration's second frame mode, frame corrections, part template,
     root's faces (whether used, and the cross-validated mean part rotation error without and with
-    them) and state correction (each None where it has none)."""
+    them) and state correction (each None where it has none), and whether predict drops stray
+    returns from its sample."""
     states = None if calibration is None else calibration.state_correction
     faces = None if calibration is None else calibration.root_faces_cross_validated
     return {"calibration_second_mode": second_mode_record(calibration),
@@ -383,7 +384,8 @@ def calibration_records(calibration) -> dict:
             "calibration_template": template_record(calibration),
             "calibration_root_faces": None if faces is None else {"used": bool(calibration.root_faces),
                                                                   "cross_validated": faces},
-            "calibration_state_correction": None if states is None else states.to_dict()}
+            "calibration_state_correction": None if states is None else states.to_dict(),
+            "calibration_drop_strays": None if calibration is None else bool(calibration.drop_strays)}
 
 
 def second_mode_record(calibration) -> dict | None:

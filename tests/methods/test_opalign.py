@@ -153,18 +153,24 @@ def test_a_missing_model_file_is_bad_input(tmp_path):
         OPAlignMethod.load(str(tmp_path))
 
 
-def test_the_shipped_suitcase_reads_a_scan_with_stray_returns_as_the_clean_scan():
+@pytest.mark.parametrize("drop_strays", [True, False])
+def test_the_shipped_suitcase_reads_a_scan_with_stray_returns_as_its_calibration_says(drop_strays):
     """5 % of the points moved off by 10 cm per coordinate (a sensor's stray returns), and a tenth
-    of those a metre or more: the network never samples the far ones, and parts and joint come
-    out within a few degrees of the clean scan's."""
+    of those a metre or more. Where the calibration drops strays, the network never samples the
+    far ones, and parts and joint come out within a few degrees of the clean scan's; where it
+    does not, predict samples plainly."""
+    import dataclasses
+
     from opalign.data import sample_scan
     from opalign.data.io import read_scan
     from opalign.data.noise import add_stray_returns
+    from opalign.data.normalise import sample_indices
     from opalign.eval.metrics import rotation_error_deg
     from opalign.methods.registry import load_model
     from opalign.train.calibrate import observe
 
     method = load_model("opalign", "suitcase")
+    method.calibration_ = dataclasses.replace(method.calibration_, drop_strays=drop_strays)
     points = read_scan(sample_scan("suitcase")).points
     clean = method.predict(points)
     for seed in (0, 1):
@@ -172,7 +178,11 @@ def test_the_shipped_suitcase_reads_a_scan_with_stray_returns_as_the_clean_scan(
         noisy = add_stray_returns(points.copy(), rng, 0.05, 0.1)
         far = rng.choice(len(points), len(points) // 200, replace=False)
         noisy[far] += rng.choice([-1.0, 1.0], (len(far), 3)) * rng.uniform(1.0, 2.0, (len(far), 3))
-        assert not np.isin(observe(method.net_, noisy, method.num_points_, method.seed_).rows, far).any()
+        rows = observe(method.net_, noisy, method.num_points_, method.seed_, drop_strays).rows
+        if not drop_strays:
+            np.testing.assert_array_equal(rows, sample_indices(len(noisy), method.num_points_, method.seed_))
+            continue
+        assert not np.isin(rows, far).any()
         pred = method.predict(noisy)
         R_clean, R_noisy = (np.stack([p.rotation for p in x.parts]) for x in (clean, pred))
         assert rotation_error_deg(R_noisy, R_clean).max() < 3.0

@@ -235,13 +235,17 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
     # A model calibrated before frame modes has no "second_mode" key: it loads with one mode.
     # These eight scans show one laptop: nothing to cross-validate the part template on.
     assert cal.template is None
-    # A model calibrated before frame modes, templates and the root's faces has none of their keys:
-    # it loads without them.
+    # A calibration fits on samples without stray returns, and says so.
+    assert cal.drop_strays
+    # A model calibrated before frame modes, templates, the root's faces and the stray filter has
+    # none of their keys: it loads without them, and samples plainly.
     older = {k: v for k, v in cal.to_dict().items()
-             if k not in ("second_mode", "template", "root_faces", "root_faces_cross_validated")}
+             if k not in ("second_mode", "template", "root_faces", "root_faces_cross_validated", "drop_strays")}
     back = NetCalibration.from_dict(older, get_category("laptop"))
     assert back.second is None and back.template is None and not back.root_faces
-    assert back.root_faces_cross_validated is None
+    assert back.root_faces_cross_validated is None and not back.drop_strays
+    plain = {**cal.to_dict(), "drop_strays": False}
+    assert NetCalibration.from_dict(plain, get_category("laptop")).to_dict() == plain
     from opalign.errors import BadInputError
 
     faced = {**cal.to_dict(), "root_faces": True, "root_faces_cross_validated": [9.0, 8.0]}
