@@ -292,8 +292,8 @@ def root_faces_table() -> list[str]:
 def strays_table() -> list[str]:
     """Whether each shipped model's predict leaves stray returns out of its sample, and the
     validation figures it was chosen on, from its record."""
-    lines = ["| category | drops stray returns | mean part rotation error, clean / 3 % stray, without | with "
-             "(deg) |", "|---|---|---|"]
+    lines = ["| category | drops stray returns | mean part rotation error without, clean / 3 % stray (deg) "
+             "| with (deg) |", "|---|---|---|---|"]
     for category, c in _shipped_records("strays_chosen"):
         off, on = (c["rotation_deg_clean_and_stray"][k] for k in ("off", "on"))
         lines.append(f"| {category} | {'yes' if c['drop_strays'] else 'no'} | {off[0]:.2f} / {off[1]:.2f} | "
