@@ -13,7 +13,7 @@ in the package is skipped (unless --force), and an interrupted one continues fro
 state in the work folder. Progress goes to <work>/train_models.log. ``--recalibrate`` trains
 nothing: it calibrates the shipped categories' models (kept in the work folder) again with this
 version's calibration and scores them again. ``--last-steps`` refits only the calibration's
-last steps, the search again from the root's faces and the state correction
+last steps, the search again from the root's faces and from its shifts, and the state correction
 (:mod:`opalign.train.states`), on the same training scans, the rest of the shipped calibration
 kept, and scores the models again. ``--strays`` chooses again, for each shipped model, whether
 predict leaves stray returns out of its sample (:mod:`opalign.data.strays`; a calibration fitted
@@ -144,7 +144,8 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     seconds = time.perf_counter() - start
     log.info("%s: %s in %.0f s: %s", category, step, seconds,
              calibration.parts if step == "recalibrated"
-             else f"root faces {calibration.root_faces_cross_validated}, {calibration.state_correction}")
+             else f"root faces {calibration.root_faces_cross_validated}, shifts "
+                  f"{calibration.root_shifts_cross_validated}, {calibration.state_correction}")
     record[step] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv]),
                     "calibrate_s" if step == "recalibrated" else "fit_s": round(seconds, 1)}
     return score_and_ship(category, model, calibration, record, args)

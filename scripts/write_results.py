@@ -213,11 +213,16 @@ def half_turn_table(data: Path, summaries: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def _record(category: str) -> dict:
+    """The shipped opalign model's record of ``category``, or {} where there is none."""
+    path = ROOT / "opalign" / "models" / "opalign" / f"{category}.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
 def _shipped_records(key: str):
     """(category, section) of each shipped opalign model's record that has the section ``key``."""
     for category in CATEGORIES:
-        path = ROOT / "opalign" / "models" / "opalign" / f"{category}.json"
-        section = json.loads(path.read_text()).get(key) if path.exists() else None
+        section = _record(category).get(key)
         if section:
             yield category, section
 
@@ -280,12 +285,16 @@ def states_table() -> list[str]:
 
 
 def root_faces_table() -> list[str]:
-    """Whether each shipped model's predict searches again from the root's faces, from its record."""
+    """Whether each shipped model's predict searches again from the root's faces, and from its
+    shifts, from its record."""
     lines = ["| category | searched again from the root's faces | mean part rotation error without / with "
-             "(deg) |", "|---|---|---|"]
-    for category, c in _shipped_records("calibration_root_faces"):
-        before, after = c["cross_validated"]
-        lines.append(f"| {category} | {'yes' if c['used'] else 'no'} | {before:.2f} / {after:.2f} |")
+             "(deg) | from its shifts | without / with (deg) |", "|---|---|---|---|---|"]
+    for category, faces in _shipped_records("calibration_root_faces"):
+        cells = []
+        for c in (faces, _record(category).get("calibration_root_shifts")):
+            cells += ["", ""] if c is None else [
+                "yes" if c["used"] else "no", "{:.2f} / {:.2f}".format(*c["cross_validated"])]
+        lines.append(f"| {category} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -366,8 +375,11 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "snap the root part's frame onto the faces of the points the search labelled root "
                   "alone, and search again from there, where that lowers the mean part rotation error "
                   "by 0.5 degrees, five-fold and grouped by object instance, each scan searched with a "
-                  "template built without its fold (docs/concepts.md). A category without the row was "
-                  "calibrated before this step.", "",
+                  "template built without its fold (docs/concepts.md). Then, kept the same way, it may search "
+                  "again from the root shifted across its horizontal axes (a 3 x 3 grid, steps of 0.15 "
+                  "of the template's extent; the best fit taken): a door open wide moves the points' "
+                  "centre, and the network's calibrated offsets leave the box that far off. A category "
+                  "without the row, or without the shifts' cells, was calibrated before the step.", "",
                   *root_faces_table(), "",
                   "## Stray returns left out of the sample", "",
                   "Each opalign model's predict may replace the points of its 1024-point sample that lie "

@@ -46,7 +46,7 @@ def stray_scores(points: np.ndarray, reference: np.ndarray, k: int = NEIGHBOURS,
     ``reference`` (m, 3), m >= k; where ``own`` (the points are rows of the reference), the
     nearest, itself, left out (m > k)."""
     distances = cKDTree(np.asarray(reference, dtype=np.float64)).query(
-        np.asarray(points, dtype=np.float64), k=k + own, workers=1)[0].reshape(len(points), -1)
+        np.asarray(points, dtype=np.float64), k=k + int(own), workers=1)[0].reshape(len(points), -1)
     return distances[:, int(own):].mean(axis=1)
 
 

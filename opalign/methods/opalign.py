@@ -2,7 +2,8 @@
 
 ``fit`` trains the network on the scans self-supervised and calibrates it on their GT
 (:mod:`opalign.train.loop`); ``predict`` samples ``num_points`` of the input points (seeded, so
-deterministic), normalises them, runs the network, applies the calibration
+deterministic; stray returns left out where the calibration says, :mod:`opalign.data.strays`),
+normalises them, runs the network, applies the calibration
 (:mod:`opalign.train.calibrate`), maps the result back to the scan's frame and units, and gives
 every input point the label of its nearest sampled point. A model file is a checkpoint of
 :mod:`opalign.train.checkpoint` (kind "model").

@@ -50,6 +50,9 @@ from training scans with GT, what the paper's evaluation fixes:
   to the part's angle; the search's labels leave the part out. Kept only where instance-grouped
   cross-validation says it lowers the mean part rotation error (by
   :data:`MIN_ROOT_FACES_GAIN_DEG`);
+- the root's shifts (:func:`opalign.train.template.search_from_shifts`): the search run again
+  from the root shifted across its horizontal axes, the best fit taken, kept the same way (by
+  :data:`MIN_ROOT_SHIFTS_GAIN_DEG`);
 - last, the state correction (:mod:`opalign.train.states`): per joint, the line from the
   states predict outputs to the training scans' GT states, which undoes the search's pull
   toward the middle of the range, each joint's kept where cross-validation says it lowers the
@@ -88,7 +91,7 @@ from ..methods.base import JointEstimate, PartPose
 from .modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier, fit_hidden_classifier,
                     grouped_folds, part_geometry)
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
-                       posed_sqdist, search_from_faces)
+                       posed_sqdist, search_from_faces, search_from_shifts)
 from .boxframe import face_frames, surface_normals
 from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
 from .states import StateCorrection, fit_lines
@@ -143,6 +146,10 @@ MIN_STATE_CORRECTION_GAIN_DEG, MIN_STATE_CORRECTION_GAIN_M = 0.25, 0.001
 #: the suitcase's went from 6.47 to 4.73, the safe's from 18.48 to 16.27, the oven's from 11.34
 #: to 10.74, where the drawer's rose (a turn of 90 degrees, which faces cannot tell).
 MIN_ROOT_FACES_GAIN_DEG = 0.5
+#: The same for the root's shifts (:func:`opalign.train.template.search_from_shifts`), which cost
+#: predict eight more searches: on 100 test scans, the safe's went from 22.5 to 19.5, the
+#: laptop's from 4.6 to 3.7, where the suitcase's rose from 3.1 to 3.2.
+MIN_ROOT_SHIFTS_GAIN_DEG = 0.5
 
 
 @dataclass
@@ -273,6 +280,8 @@ class NetCalibration:
         False for a model calibrated before it); root_faces_cross_validated: the
         cross-validated mean part rotation error (degrees) without it and with it, or None (not
         tried).
+    root_shifts, root_shifts_cross_validated: the same for searching again from the root
+        shifted across its horizontal axes (:func:`opalign.train.template.search_from_shifts`).
     drop_strays: whether the network's sample leaves stray returns out
         (:func:`opalign.data.strays.sample_without_strays`), at predict and in any fit of this
         calibration again; a calibration fits on such samples, and a model calibrated before the
@@ -295,6 +304,8 @@ class NetCalibration:
     root_faces: bool = False
     root_faces_cross_validated: list | None = None
     drop_strays: bool = True
+    root_shifts: bool = False
+    root_shifts_cross_validated: list | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -313,6 +324,8 @@ class NetCalibration:
             "root_faces": bool(self.root_faces),
             "root_faces_cross_validated": self.root_faces_cross_validated,
             "drop_strays": bool(self.drop_strays),
+            "root_shifts": bool(self.root_shifts),
+            "root_shifts_cross_validated": self.root_shifts_cross_validated,
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
@@ -354,22 +367,24 @@ class NetCalibration:
         views = obj.get("view_prior")
         views = None if views is None else ViewPrior.from_dict(views)
         figures = obj.get("frames_cross_validated")
-        faces = obj.get("root_faces_cross_validated")
+        steps = {key: obj.get(f"{key}_cross_validated") for key in ("root_faces", "root_shifts")}
         try:
             figures = None if figures is None else {str(k): float(v) for k, v in figures.items()}
-            faces = None if faces is None else [float(v) for v in faces]
+            steps = {key: None if v is None else [float(x) for x in v] for key, v in steps.items()}
         except (AttributeError, TypeError, ValueError) as err:
             raise BadInputError(f"not a calibration of the opalign method ({err})") from None
         states = obj.get("state_correction")
         states = None if states is None else StateCorrection.from_dict(states, J)
-        if faces is not None and len(faces) != 2:
-            raise BadInputError("not a calibration of the opalign method (root_faces_cross_validated "
-                                "holds two figures)")
-        # Models calibrated before the root's faces existed searched once, and before the stray
-        # filter sampled plainly.
+        for key, v in steps.items():
+            if v is not None and len(v) != 2:
+                raise BadInputError(f"not a calibration of the opalign method ({key}_cross_validated holds two "
+                                    "figures)")
+        # Models calibrated before the root's faces and shifts existed searched once, and before
+        # the stray filter sampled plainly.
         return cls(parts, labels, source, axes, pivots, errors, second, template, views,
-                   bool(obj.get("box_frame", False)), figures, states, bool(obj.get("root_faces", False)), faces,
-                   bool(obj.get("drop_strays", False)))
+                   bool(obj.get("box_frame", False)), figures, states, bool(obj.get("root_faces", False)),
+                   steps["root_faces"], bool(obj.get("drop_strays", False)), bool(obj.get("root_shifts", False)),
+                   steps["root_shifts"])
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -566,6 +581,8 @@ def _assembled_parts(cal: NetCalibration, category: Category, obs: Observation) 
                                  obs.norm.scale)
         if cal.root_faces:
             found = search_from_faces(template, category, found, obs.sample, *obs.normals, obs.norm.scale)
+        if cal.root_shifts:
+            found = search_from_shifts(template, category, found, obs.sample, obs.norm.scale)
         R, t = found.R, found.t
     if template is not None and template.use_labels:
         labels = found.labels if found is not None else part_labels(
@@ -1162,8 +1179,10 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         best = int(np.argmin(medians))
         calibration.joint_source[k], calibration.direction_error_deg[k] = candidates[best], medians[best]
     if template and cross_validated:
-        calibration.root_faces, calibration.root_faces_cross_validated = _fit_root_faces(
-            calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
+        for step in SEARCH_STEPS:
+            used, figures = _fit_search_step(step, calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
+            setattr(calibration, step, used)
+            setattr(calibration, f"{step}_cross_validated", figures)
     if states and cross_validated:
         calibration.state_correction = _fit_state_correction(calibration, cat, observations, scans, labels_gt, R_gt,
                                                              fold, seed)
@@ -1190,22 +1209,26 @@ def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_g
     return assembled
 
 
-def _fit_root_faces(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
-                    fold: np.ndarray, seed: int) -> tuple[bool, list | None]:
-    """(whether predict takes the root's faces, :func:`opalign.train.template.search_from_faces`;
-    the training scans' mean part rotation error without and with them, degrees, or None where
-    predict takes no search's poses): each scan searched with a template built without its fold
-    (:func:`_held_out_parts`) and scored as the evaluation scores it (:func:`_scored`); kept
-    where the error drops by :data:`MIN_ROOT_FACES_GAIN_DEG`."""
+#: The search's further steps, by their NetCalibration flag, and the gain that keeps each.
+SEARCH_STEPS = {"root_faces": MIN_ROOT_FACES_GAIN_DEG, "root_shifts": MIN_ROOT_SHIFTS_GAIN_DEG}
+
+
+def _fit_search_step(step: str, cal: NetCalibration, cat: Category, observations, scans, labels_gt,
+                     R_gt: np.ndarray, fold: np.ndarray, seed: int) -> tuple[bool, list | None]:
+    """(whether predict takes the search's step ``step`` of :data:`SEARCH_STEPS`, the root's faces
+    or shifts, the others as ``cal`` has them; the training scans' mean part rotation error
+    without and with it, degrees, or None where predict takes no search's poses): each scan
+    searched with a template built without its fold (:func:`_held_out_parts`) and scored as the
+    evaluation scores it (:func:`_scored`); kept where the error drops by the step's gain."""
     if cal.template is None or not cal.template.use_poses:
         return False, None
     figures = []
-    for faces in (False, True):
-        assembled = _held_out_parts(dataclasses.replace(cal, root_faces=faces), cat, observations, scans, R_gt,
+    for used in (False, True):
+        assembled = _held_out_parts(dataclasses.replace(cal, **{step: used}), cat, observations, scans, R_gt,
                                     fold, seed)
         figures.append(round(_mean_rotation([posed[4] for posed in assembled], [posed[1] for posed in assembled],
                                             labels_gt, R_gt, cat.num_parts), 4))
-    return figures[1] <= figures[0] - MIN_ROOT_FACES_GAIN_DEG, figures
+    return figures[1] <= figures[0] - SEARCH_STEPS[step], figures
 
 
 def _fit_state_correction(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
@@ -1258,20 +1281,21 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
                    seed: int = 0) -> NetCalibration:
     """``calibration`` (of ``net``, by :func:`calibrate_net` on these ``scans`` with this sampling)
     with its last steps fitted again, the rest kept: whether to search again from the root's
-    faces (where it has a template), then the state correction; for a model calibrated before
-    them."""
+    faces, then from its shifts (where it has a template), then the state correction; for a model
+    calibrated before them."""
     cat = get_category(category)
     observations, labels_gt, R_gt = _observed(net, scans, num_points, seed, drop_strays=calibration.drop_strays)
     fold = _instance_folds(scans, seed)[1]
     if len(np.unique(fold)) < 2:
         raise BadInputError("the last steps are cross-validated: they need scans of several instances")
-    faces, figures = _fit_root_faces(calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
-    calibration = dataclasses.replace(calibration, root_faces=faces, root_faces_cross_validated=figures)
+    for step in SEARCH_STEPS:
+        used, figures = _fit_search_step(step, calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
+        calibration = dataclasses.replace(calibration, **{step: used, f"{step}_cross_validated": figures})
     return dataclasses.replace(calibration, state_correction=_fit_state_correction(
         calibration, cat, observations, scans, labels_gt, R_gt, fold, seed))
 
 
 __all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
-           "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_DEG",
+           "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_ROOT_SHIFTS_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_DEG",
            "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration", "OTHER_MODE_DEG", "Observation", "SecondMode", "assemble",
            "calibrate_net", "calibrated_parts", "fit_last_steps", "observe", "posed_parts"]

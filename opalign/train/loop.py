@@ -374,16 +374,19 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
 
 def calibration_records(calibration) -> dict:
     """The record entries of a calibration's second frame mode, frame corrections, part template,
-    root's faces (whether used, and the cross-validated mean part rotation error without and with
-    them) and state correction (each None where it has none), and whether predict drops stray
+    root's faces and shifts (each: whether used, and the cross-validated mean part rotation error
+    without and with it) and state correction (each None where it has none), and whether predict drops stray
     returns from its sample."""
     states = None if calibration is None else calibration.state_correction
     faces = None if calibration is None else calibration.root_faces_cross_validated
+    shifts = None if calibration is None else calibration.root_shifts_cross_validated
     return {"calibration_second_mode": second_mode_record(calibration),
             "calibration_frames": frames_record(calibration),
             "calibration_template": template_record(calibration),
             "calibration_root_faces": None if faces is None else {"used": bool(calibration.root_faces),
                                                                   "cross_validated": faces},
+            "calibration_root_shifts": None if shifts is None else {"used": bool(calibration.root_shifts),
+                                                                    "cross_validated": shifts},
             "calibration_state_correction": None if states is None else states.to_dict(),
             "calibration_drop_strays": None if calibration is None else bool(calibration.drop_strays)}
 

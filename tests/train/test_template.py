@@ -17,8 +17,8 @@ from scipy.spatial.transform import Rotation
 from opalign.categories import get_category
 from opalign.errors import BadInputError
 from opalign.train.boxframe import normal_rows, surface_normals
-from opalign.train.template import (COARSE_STATES, MIN_FACE_NORMALS, PartTemplate, build_template, fit_articulation,
-                                    part_labels, posed_sqdist, search_from_faces)
+from opalign.train.template import (COARSE_STATES, MIN_FACE_NORMALS, SHIFT_FRACTION, PartTemplate, build_template,
+                                    fit_articulation, part_labels, posed_sqdist, search_from_faces, search_from_shifts)
 
 
 def _box_surface(lo, hi, n, rng):
@@ -439,3 +439,26 @@ def test_the_search_from_the_roots_faces_brings_a_root_turned_about_the_vertical
     few = np.ones_like(found.labels)
     few[normal_rows(len(x))[:MIN_FACE_NORMALS - 1]] = 0
     assert search_from_faces(WASHER, cat, dataclasses.replace(found, labels=few), x, *normals).R is found.R
+
+
+@settings(max_examples=8, deadline=None)
+@given(side=st.sampled_from(["left", "right"]), opening=st.floats(0.4, 1.6), a=st.sampled_from([-1, 0, 1]),
+       b=st.sampled_from([-1, 0, 1]), slack=st.floats(-0.1, 0.1), seed=st.integers(0, 1000))
+def test_the_search_from_the_roots_shifts_brings_a_shifted_root_back(side, opening, a, b, slack, seed):
+    rng = np.random.default_rng(seed)
+    cat = get_category("washer")
+    state = -opening if side == "left" else opening
+    door = _rotate(WASHER_DOOR, Y, HINGES[side], state)
+    R, t = Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
+    x, labels = _observe([WASHER_BODY, door], R, t, rng)
+    # The root a grid step (give or take a tenth) off across its horizontal axes, or in place.
+    step = SHIFT_FRACTION * WASHER.extent
+    t_off = t - R @ (np.array([a, 0.0, b]) * step * (1.0 + slack))
+    found = fit_articulation(WASHER, cat, R, t_off, x)
+    again = search_from_shifts(WASHER, cat, found, x)
+    assert np.linalg.norm(again.t[0] - t) < 0.35 * step
+    np.testing.assert_allclose(again.R[0], R, atol=1e-9)
+    states = max(np.ptp(span) for span in WASHER.states[0]) / (COARSE_STATES - 1)
+    assert again.states[0] == pytest.approx(state, abs=states)
+    assert np.mean(again.labels == labels) > 0.95
+    assert again.cost <= found.cost
