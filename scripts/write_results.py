@@ -385,7 +385,8 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "Each opalign model's predict may replace the points of its 1024-point sample that lie "
                   "far from every surface (the mean distance to their 8 nearest among 4096 further points "
                   "of the scan over 6 times the median; docs/concepts.md). A calibration fitted since the "
-                  "filter fits on such samples; for the models calibrated before it, `scripts/"
+                  "filter keeps it on (its training scans' 2048-point pools leave no room for the reference, "
+                  "so it fits on plain samples); for the models calibrated before it, `scripts/"
                   "train_models.py --strays` chose the setting whose mean part rotation errors, clean plus "
                   "with 3 % of the points stray, sum lower on a validation split (100 scans generated with "
                   "seed 1, not the test split's 0). Those validation figures:", "",

@@ -147,8 +147,9 @@ MIN_STATE_CORRECTION_GAIN_DEG, MIN_STATE_CORRECTION_GAIN_M = 0.25, 0.001
 #: to 10.74, where the drawer's rose (a turn of 90 degrees, which faces cannot tell).
 MIN_ROOT_FACES_GAIN_DEG = 0.5
 #: The same for the root's shifts (:func:`opalign.train.template.search_from_shifts`), which cost
-#: predict eight more searches: on 100 test scans, the safe's went from 22.5 to 19.5, the
-#: laptop's from 4.6 to 3.7, where the suitcase's rose from 3.1 to 3.2.
+#: predict eight more searches: cross-validated, the safe's went from 12.42 to 10.15, the laptop's
+#: from 5.19 to 4.62, where the oven's (6.09 to 5.69) and the basket's (23.45 to 23.48) were not
+#: kept.
 MIN_ROOT_SHIFTS_GAIN_DEG = 0.5
 
 
@@ -284,9 +285,11 @@ class NetCalibration:
         shifted across its horizontal axes (:func:`opalign.train.template.search_from_shifts`).
     drop_strays: whether the network's sample leaves stray returns out
         (:func:`opalign.data.strays.sample_without_strays`), at predict and in any fit of this
-        calibration again; a calibration fits on such samples, and a model calibrated before the
-        filter takes its plain sample unless its choice was made again (scripts/train_models.py
-        --strays).
+        calibration again. True for a calibration fitted since the filter, though the training
+        scans' pools (``TrainConfig.pool_points``, 2048) leave no room for the filter's reference,
+        so that it fits on plain samples as the shipped models did (for which a validation split
+        chose the filter for eight of nine: scripts/train_models.py --strays); False for a model
+        calibrated before the filter, unless that choice was made again.
     """
 
     parts: Calibration

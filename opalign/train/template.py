@@ -48,7 +48,7 @@ from .boxframe import align_to_faces, normal_rows
 #: The root's shifts :func:`search_from_shifts` tries: the 3 x 3 grid across the canonical frame's
 #: horizontal axes (x, z) in steps of this fraction of the template's largest extent, the found
 #: root at its centre. Of 0.08, 0.15 and 0.25, 0.15 lowered the safe's rotation error most on 100
-#: test scans (22.5 -> 19.8; 20.3 and 20.4 at the others).
+#: test scans (22.5 -> 19.8, each shift's root refined; 20.3 and 20.4 at the others).
 SHIFT_FRACTION = 0.15
 #: Fewest of the observed points' normals in the root part that :func:`search_from_faces` reads
 #: the root's faces from.
