@@ -187,3 +187,28 @@ def test_the_shipped_suitcase_reads_a_scan_with_stray_returns_as_its_calibration
         R_clean, R_noisy = (np.stack([p.rotation for p in x.parts]) for x in (clean, pred))
         assert rotation_error_deg(R_noisy, R_clean).max() < 3.0
         assert pred.joints[0].state == pytest.approx(clean.joints[0].state, abs=0.1)
+
+
+def test_predict_samples_as_the_calibration_says(monkeypatch):
+    """The model's calibration decides whether predict's sample goes through the stray filter."""
+    import dataclasses
+
+    from opalign.data import sample_scan
+    from opalign.data.io import read_scan
+    from opalign.data.strays import sample_without_strays
+    from opalign.methods.registry import load_model
+    from opalign.train import calibrate
+
+    method = load_model("opalign", "suitcase")
+    points = read_scan(sample_scan("suitcase")).points
+    calls = []
+
+    def spy(*args):
+        calls.append(len(args[0]))
+        return sample_without_strays(*args)
+
+    monkeypatch.setattr(calibrate, "sample_without_strays", spy)
+    for drop in (False, True):
+        method.calibration_ = dataclasses.replace(method.calibration_, drop_strays=drop)
+        method.predict(points)
+        assert calls == ([len(points)] if drop else [])
