@@ -55,13 +55,15 @@ def _log_progress(category: str, log: logging.Logger, every: int = 100):
     return progress
 
 
-def _test_dir(work: Path, category: str, num: int) -> Path:
+def _test_dir(work: Path, category: str, num: int, seed: int = 0, name: str = "test") -> Path:
+    """<work>/<name>/<category>: ``num`` scans of the generator's test split with ``seed``, made
+    once (a stamp says they are complete)."""
     from opalign.data.generate import generate_dataset
 
-    folder = work / "test" / category
+    folder = work / name / category
     stamp = folder / f".complete-{num}"
     if not stamp.exists():
-        generate_dataset(category, num, folder, seed=0, split="test", workers=2)
+        generate_dataset(category, num, folder, seed=seed, split="test", workers=2)
         stamp.touch()
     return folder
 
@@ -161,16 +163,11 @@ def choose_strays(category: str, args, log: logging.Logger) -> dict:
     points stray, sum lower; the model shipped with it and scored on the test split."""
     import dataclasses
 
-    from opalign.data.generate import generate_dataset
     from opalign.eval.perturb import Perturbation
     from opalign.eval.runner import evaluate_dir
     from opalign.methods.opalign import OPAlignMethod
 
-    folder = Path(args.work) / "validation" / category
-    stamp = folder / f".complete-{args.test_scans}"
-    if not stamp.exists():
-        generate_dataset(category, args.test_scans, folder, seed=VALIDATION_SEED, split="test", workers=2)
-        stamp.touch()
+    folder = _test_dir(Path(args.work), category, args.test_scans, VALIDATION_SEED, "validation")
     out = Path(args.out)
     method = OPAlignMethod.load(str(out / f"{category}.pt"))
     figures = {}

@@ -45,9 +45,13 @@ def stray_scores(points: np.ndarray, reference: np.ndarray, k: int = NEIGHBOURS,
     """(n,) float64: each of ``points`` (n, 3)'s mean distance to its ``k`` nearest points of
     ``reference`` (m, 3), m >= k; where ``own`` (the points are rows of the reference), the
     nearest, itself, left out (m > k)."""
-    distances = cKDTree(np.asarray(reference, dtype=np.float64)).query(
-        np.asarray(points, dtype=np.float64), k=k + int(own), workers=1)[0].reshape(len(points), -1)
-    return distances[:, int(own):].mean(axis=1)
+    return _mean_distances(cKDTree(np.asarray(reference, dtype=np.float64)), points, k, own)
+
+
+def _mean_distances(tree: cKDTree, points: np.ndarray, k: int, own: bool) -> np.ndarray:
+    """:func:`stray_scores` against the reference ``tree`` holds."""
+    distances = tree.query(np.asarray(points, dtype=np.float64), k=k + int(own), workers=1)[0]
+    return distances.reshape(len(points), -1)[:, int(own):].mean(axis=1)
 
 
 def sample_without_strays(points: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
@@ -66,12 +70,13 @@ def sample_without_strays(points: np.ndarray, n: int, seed: int = 0) -> np.ndarr
     # The reference's rows among those not sampled: the k-th unsampled row is k plus the number of
     # sampled rows at or below it.
     reference = reference + np.searchsorted(rows - np.arange(n), reference, side="right")
-    scores = stray_scores(points[rows], points[reference])
+    tree = cKDTree(np.asarray(points[reference], dtype=np.float64))
+    scores = _mean_distances(tree, points[rows], NEIGHBOURS, False)
     bound = FACTOR * np.median(scores)
     stray = scores > bound
     if not stray.any():
         return rows
     candidates = reference[np.random.default_rng(seed).permutation(REFERENCE)[:2 * int(stray.sum()) + NEIGHBOURS]]
-    passed = candidates[stray_scores(points[candidates], points[reference], own=True) <= bound]
+    passed = candidates[_mean_distances(tree, points[candidates], NEIGHBOURS, True) <= bound]
     others = rows[stray][np.argsort(scores[stray], kind="stable")]
     return np.sort(np.concatenate([rows[~stray], passed, others])[:n])

@@ -1182,10 +1182,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         best = int(np.argmin(medians))
         calibration.joint_source[k], calibration.direction_error_deg[k] = candidates[best], medians[best]
     if template and cross_validated:
-        for step in SEARCH_STEPS:
-            used, figures = _fit_search_step(step, calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
-            setattr(calibration, step, used)
-            setattr(calibration, f"{step}_cross_validated", figures)
+        calibration = _fit_search_steps(calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
     if states and cross_validated:
         calibration.state_correction = _fit_state_correction(calibration, cat, observations, scans, labels_gt, R_gt,
                                                              fold, seed)
@@ -1232,6 +1229,16 @@ def _fit_search_step(step: str, cal: NetCalibration, cat: Category, observations
         figures.append(round(_mean_rotation([posed[4] for posed in assembled], [posed[1] for posed in assembled],
                                             labels_gt, R_gt, cat.num_parts), 4))
     return figures[1] <= figures[0] - SEARCH_STEPS[step], figures
+
+
+def _fit_search_steps(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
+                      fold: np.ndarray, seed: int) -> NetCalibration:
+    """``cal`` with each of :data:`SEARCH_STEPS` fitted in turn (:func:`_fit_search_step`), each
+    with the ones before it as fitted: its flag and its cross-validated figures."""
+    for step in SEARCH_STEPS:
+        used, figures = _fit_search_step(step, cal, cat, observations, scans, labels_gt, R_gt, fold, seed)
+        cal = dataclasses.replace(cal, **{step: used, f"{step}_cross_validated": figures})
+    return cal
 
 
 def _fit_state_correction(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
@@ -1291,9 +1298,7 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
     fold = _instance_folds(scans, seed)[1]
     if len(np.unique(fold)) < 2:
         raise BadInputError("the last steps are cross-validated: they need scans of several instances")
-    for step in SEARCH_STEPS:
-        used, figures = _fit_search_step(step, calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
-        calibration = dataclasses.replace(calibration, **{step: used, f"{step}_cross_validated": figures})
+    calibration = _fit_search_steps(calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
     return dataclasses.replace(calibration, state_correction=_fit_state_correction(
         calibration, cat, observations, scans, labels_gt, R_gt, fold, seed))
 

@@ -83,6 +83,8 @@ def test_template_finds_the_hinges_and_the_state_range():
 
 
 WASHER, _ = _washer_template()
+#: The washer template's coarse state step, the search's resolution before its fine grid.
+WASHER_STATE_STEP = max(np.ptp(span) for span in WASHER.states[0]) / (COARSE_STATES - 1)
 
 
 @settings(max_examples=12, deadline=None)
@@ -413,25 +415,30 @@ def test_template_cells_are_those_enough_scans_share(scans, share, seed):
     assert len(got) == len(set(got)) and set(got) == expected
 
 
+def _washer_scan(side, opening, seed):
+    """(the door's state, the washer's pose R (3, 3), t (3,), its observed points and their labels):
+    the door hinged on ``side`` open by ``opening``, the washer posed at random."""
+    rng = np.random.default_rng(seed)
+    state = -opening if side == "left" else opening
+    door = _rotate(WASHER_DOOR, Y, HINGES[side], state)
+    R, t = Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
+    return state, R, t, *_observe([WASHER_BODY, door], R, t, rng)
+
+
 @settings(max_examples=8, deadline=None)
 @given(side=st.sampled_from(["left", "right"]), opening=st.floats(0.4, 1.6), turn_deg=st.floats(10.0, 40.0),
        sign=st.sampled_from([-1.0, 1.0]), seed=st.integers(0, 1000))
 def test_the_search_from_the_roots_faces_brings_a_root_turned_about_the_vertical_back(side, opening, turn_deg, sign,
                                                                                        seed):
-    rng = np.random.default_rng(seed)
     cat = get_category("washer")
-    state = -opening if side == "left" else opening
-    door = _rotate(WASHER_DOOR, Y, HINGES[side], state)
-    R, t = Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
-    x, labels = _observe([WASHER_BODY, door], R, t, rng)
+    state, R, t, x, labels = _washer_scan(side, opening, seed)
     # The root turned about its up axis, as a network reading the door's face for the front turns it.
     R_off = R @ Rotation.from_rotvec(sign * np.radians(turn_deg) * Y).as_matrix()
     found = fit_articulation(WASHER, cat, R_off, t, x)
     normals = surface_normals(x)
     again = search_from_faces(WASHER, cat, found, x, *normals)
     assert np.degrees(Rotation.from_matrix(again.R[0] @ R.T).magnitude()) < 2.0
-    step = max(np.ptp(span) for span in WASHER.states[0]) / (COARSE_STATES - 1)
-    assert again.states[0] == pytest.approx(state, abs=step)
+    assert again.states[0] == pytest.approx(state, abs=WASHER_STATE_STEP)
     assert np.mean(again.labels == labels) > 0.95
     # Without the root's points to read faces off, the search stays as it was.
     unlabelled = dataclasses.replace(found, labels=np.ones_like(found.labels))
@@ -445,12 +452,8 @@ def test_the_search_from_the_roots_faces_brings_a_root_turned_about_the_vertical
 @given(side=st.sampled_from(["left", "right"]), opening=st.floats(0.4, 1.6), a=st.sampled_from([-1, 0, 1]),
        b=st.sampled_from([-1, 0, 1]), slack=st.floats(-0.1, 0.1), seed=st.integers(0, 1000))
 def test_the_search_from_the_roots_shifts_brings_a_shifted_root_back(side, opening, a, b, slack, seed):
-    rng = np.random.default_rng(seed)
     cat = get_category("washer")
-    state = -opening if side == "left" else opening
-    door = _rotate(WASHER_DOOR, Y, HINGES[side], state)
-    R, t = Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
-    x, labels = _observe([WASHER_BODY, door], R, t, rng)
+    state, R, t, x, labels = _washer_scan(side, opening, seed)
     # The root a grid step (give or take a tenth) off across its horizontal axes, or in place.
     step = SHIFT_FRACTION * WASHER.extent
     t_off = t - R @ (np.array([a, 0.0, b]) * step * (1.0 + slack))
@@ -458,7 +461,6 @@ def test_the_search_from_the_roots_shifts_brings_a_shifted_root_back(side, openi
     again = search_from_shifts(WASHER, cat, found, x)
     assert np.linalg.norm(again.t[0] - t) < 0.35 * step
     np.testing.assert_allclose(again.R[0], R, atol=1e-9)
-    states = max(np.ptp(span) for span in WASHER.states[0]) / (COARSE_STATES - 1)
-    assert again.states[0] == pytest.approx(state, abs=states)
+    assert again.states[0] == pytest.approx(state, abs=WASHER_STATE_STEP)
     assert np.mean(again.labels == labels) > 0.95
     assert again.cost <= found.cost
