@@ -13,9 +13,9 @@ in the package is skipped (unless --force), and an interrupted one continues fro
 state in the work folder. Progress goes to <work>/train_models.log. ``--recalibrate`` trains
 nothing: it calibrates the shipped categories' models (kept in the work folder) again with this
 version's calibration and scores them again. ``--last-steps`` refits only the calibration's
-last steps, the search again from the root's faces and from its shifts, and the state correction
-(:mod:`opalign.train.states`), on the same training scans, the rest of the shipped calibration
-kept, and scores the models again. ``--strays`` chooses again, for each shipped model, whether
+last steps, the search again from the root's faces, from its shifts and with the template
+stretched, and the state correction (:mod:`opalign.train.states`), on the same training scans,
+the rest of the shipped calibration kept, and scores the models again. ``--strays`` chooses again, for each shipped model, whether
 predict leaves stray returns out of its sample (:mod:`opalign.data.strays`; a calibration fitted
 since does, one fitted before did not): on a validation split (generated with seed 1, not the
 test split's 0), clean and with 3 % stray points, the setting with the lower sum of the two mean
@@ -118,7 +118,7 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     """Fit the work folder's trained model's calibration again on its training scans, regenerated
     from its config, then score and ship it: all of it with this version's calibration (``step``
     "recalibrated", reading as many training scans as this version's default does), or its
-    last steps alone (the root's faces and the state correction), the rest kept
+    last steps alone (the search steps and the state correction), the rest kept
     ("last_steps_refitted")."""
     from opalign.methods.opalign import OPAlignMethod
     from opalign.train.calibrate import calibrate_net, fit_last_steps
@@ -147,7 +147,8 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     log.info("%s: %s in %.0f s: %s", category, step, seconds,
              calibration.parts if step == "recalibrated"
              else f"root faces {calibration.root_faces_cross_validated}, shifts "
-                  f"{calibration.root_shifts_cross_validated}, {calibration.state_correction}")
+                  f"{calibration.root_shifts_cross_validated}, stretches {calibration.stretches_cross_validated}, "
+                  f"{calibration.state_correction}")
     record[step] = {"opalign_version": __version__, "command": " ".join(["python", *sys.argv]),
                     "calibrate_s" if step == "recalibrated" else "fit_s": round(seconds, 1)}
     return score_and_ship(category, model, calibration, record, args)

@@ -285,13 +285,15 @@ def states_table() -> list[str]:
 
 
 def root_faces_table() -> list[str]:
-    """Whether each shipped model's predict searches again from the root's faces, and from its
-    shifts, from its record."""
+    """Whether each shipped model's predict searches again from the root's faces, from its
+    shifts, and with the template stretched, from its record."""
     lines = ["| category | searched again from the root's faces | mean part rotation error without / with "
-             "(deg) | from its shifts | without / with (deg) |", "|---|---|---|---|---|"]
+             "(deg) | from its shifts | without / with (deg) | with the template stretched | without / with "
+             "(deg) |", "|---|---|---|---|---|---|---|"]
     for category, faces in _shipped_records("calibration_root_faces"):
         cells = []
-        for c in (faces, _record(category).get("calibration_root_shifts")):
+        record = _record(category)
+        for c in (faces, record.get("calibration_root_shifts"), record.get("calibration_stretches")):
             cells += ["", ""] if c is None else [
                 "yes" if c["used"] else "no", "{:.2f} / {:.2f}".format(*c["cross_validated"])]
         lines.append(f"| {category} | " + " | ".join(cells) + " |")
@@ -378,8 +380,12 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "template built without its fold (docs/concepts.md). Then, kept the same way, it may search "
                   "again from the root shifted across its horizontal axes (a 3 x 3 grid, steps of 0.15 "
                   "of the template's extent; the best fit taken): a door open wide moves the points' "
-                  "centre, and the network's calibrated offsets leave the box that far off. A category "
-                  "without the row, or without the shifts' cells, was calibrated before the step.", "",
+                  "centre, and the network's calibrated offsets leave the box that far off. Last, kept the "
+                  "same way and run before the other two, it may search again with the template's canonical "
+                  "frame stretched (its vertical axis by 0.8, 1 or 1.25, its horizontal ones together by "
+                  "0.85, 1 or 1.15; the best fit taken): a template pooled over instances has their mean "
+                  "proportions. A category without the row, or without a step's cells, was calibrated "
+                  "before the step.", "",
                   *root_faces_table(), "",
                   "## Stray returns left out of the sample", "",
                   "Each opalign model's predict may replace the points of its 1024-point sample that lie "

@@ -67,10 +67,12 @@ def test_the_root_faces_table_says_where_each_model_searches_again(monkeypatch):
     records = {"calibration_root_faces": [("safe", {"used": True, "cross_validated": [15.34, 12.1]}),
                                           ("drawer", {"used": False, "cross_validated": [7.0, 7.4]})]}
     monkeypatch.setattr(script, "_shipped_records", lambda key: iter(records[key]))
-    shifts = {"safe": {"calibration_root_shifts": {"used": True, "cross_validated": [12.1, 10.0]}}}
-    monkeypatch.setattr(script, "_record", lambda category: shifts.get(category, {}))
+    later = {"safe": {"calibration_root_shifts": {"used": True, "cross_validated": [12.1, 10.0]},
+                      "calibration_stretches": {"used": False, "cross_validated": [10.0, 9.8]}}}
+    monkeypatch.setattr(script, "_record", lambda category: later.get(category, {}))
     lines = script.root_faces_table()
-    assert lines[2:] == ["| safe | yes | 15.34 / 12.10 | yes | 12.10 / 10.00 |", "| drawer | no | 7.00 / 7.40 |  |  |"]
+    assert lines[2:] == ["| safe | yes | 15.34 / 12.10 | yes | 12.10 / 10.00 | no | 10.00 / 9.80 |",
+                         "| drawer | no | 7.00 / 7.40 |  |  |  |  |"]
 
 
 def test_the_strays_table_gives_the_choice_and_its_validation_figures(monkeypatch):

@@ -53,6 +53,10 @@ from training scans with GT, what the paper's evaluation fixes:
 - the root's shifts (:func:`opalign.train.template.search_from_shifts`): the search run again
   from the root shifted across its horizontal axes, the best fit taken, kept the same way (by
   :data:`MIN_ROOT_SHIFTS_GAIN_DEG`);
+- the template's stretches (:func:`opalign.train.template.search_from_stretches`): the search run
+  again with the template's canonical frame scaled along its vertical and horizontal axes, the
+  best fit taken (and the root's faces and shifts searched with its template), kept the same
+  way (by :data:`MIN_STRETCHES_GAIN_DEG`);
 - last, the state correction (:mod:`opalign.train.states`): per joint, the line from the
   states predict outputs to the training scans' GT states, which undoes the search's pull
   toward the middle of the range, each joint's kept where cross-validation says it lowers the
@@ -91,7 +95,7 @@ from ..methods.base import JointEstimate, PartPose
 from .modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier, fit_hidden_classifier,
                     grouped_folds, part_geometry)
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
-                       posed_sqdist, search_from_faces, search_from_shifts)
+                       posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches)
 from .boxframe import face_frames, surface_normals
 from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
 from .states import StateCorrection, fit_lines
@@ -151,6 +155,9 @@ MIN_ROOT_FACES_GAIN_DEG = 0.5
 #: from 5.19 to 4.62, where the oven's (6.09 to 5.69) and the basket's (23.45 to 23.48) were not
 #: kept.
 MIN_ROOT_SHIFTS_GAIN_DEG = 0.5
+#: The same for the template's stretches (:func:`opalign.train.template.search_from_stretches`),
+#: which cost predict eight more searches.
+MIN_STRETCHES_GAIN_DEG = 0.5
 
 
 @dataclass
@@ -283,6 +290,9 @@ class NetCalibration:
         tried).
     root_shifts, root_shifts_cross_validated: the same for searching again from the root
         shifted across its horizontal axes (:func:`opalign.train.template.search_from_shifts`).
+    stretches, stretches_cross_validated: the same for searching again with the template
+        stretched (:func:`opalign.train.template.search_from_stretches`), before the root's
+        faces and shifts, which then search with the stretched template where it fits better.
     drop_strays: whether the network's sample leaves stray returns out
         (:func:`opalign.data.strays.sample_without_strays`), at predict and in any fit of this
         calibration again. True for a calibration fitted since the filter, though the training
@@ -309,6 +319,8 @@ class NetCalibration:
     drop_strays: bool = True
     root_shifts: bool = False
     root_shifts_cross_validated: list | None = None
+    stretches: bool = False
+    stretches_cross_validated: list | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -329,6 +341,8 @@ class NetCalibration:
             "drop_strays": bool(self.drop_strays),
             "root_shifts": bool(self.root_shifts),
             "root_shifts_cross_validated": self.root_shifts_cross_validated,
+            "stretches": bool(self.stretches),
+            "stretches_cross_validated": self.stretches_cross_validated,
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
@@ -370,7 +384,7 @@ class NetCalibration:
         views = obj.get("view_prior")
         views = None if views is None else ViewPrior.from_dict(views)
         figures = obj.get("frames_cross_validated")
-        steps = {key: obj.get(f"{key}_cross_validated") for key in ("root_faces", "root_shifts")}
+        steps = {key: obj.get(f"{key}_cross_validated") for key in SEARCH_STEPS}
         try:
             figures = None if figures is None else {str(k): float(v) for k, v in figures.items()}
             steps = {key: None if v is None else [float(x) for x in v] for key, v in steps.items()}
@@ -382,12 +396,12 @@ class NetCalibration:
             if v is not None and len(v) != 2:
                 raise BadInputError(f"not a calibration of the opalign method ({key}_cross_validated holds two "
                                     "figures)")
-        # Models calibrated before the root's faces and shifts existed searched once, and before
-        # the stray filter sampled plainly.
+        # Models calibrated before the root's faces and shifts and the template's stretches
+        # existed searched once, and before the stray filter sampled plainly.
         return cls(parts, labels, source, axes, pivots, errors, second, template, views,
                    bool(obj.get("box_frame", False)), figures, states, bool(obj.get("root_faces", False)),
                    steps["root_faces"], bool(obj.get("drop_strays", False)), bool(obj.get("root_shifts", False)),
-                   steps["root_shifts"])
+                   steps["root_shifts"], bool(obj.get("stretches", False)), steps["stretches"])
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -582,6 +596,9 @@ def _assembled_parts(cal: NetCalibration, category: Category, obs: Observation) 
     if template is not None and template.use_poses:
         found = fit_articulation(template, category, R[0], t[0], obs.sample, template.use_root, fit,
                                  obs.norm.scale)
+        if cal.stretches:
+            found, template = search_from_stretches(template, category, found, R[0], t[0], obs.sample,
+                                                    obs.norm.scale)
         if cal.root_faces:
             found = search_from_faces(template, category, found, obs.sample, *obs.normals, obs.norm.scale)
         if cal.root_shifts:
@@ -1210,13 +1227,14 @@ def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_g
 
 
 #: The search's further steps, by their NetCalibration flag, and the gain that keeps each.
-SEARCH_STEPS = {"root_faces": MIN_ROOT_FACES_GAIN_DEG, "root_shifts": MIN_ROOT_SHIFTS_GAIN_DEG}
+SEARCH_STEPS = {"root_faces": MIN_ROOT_FACES_GAIN_DEG, "root_shifts": MIN_ROOT_SHIFTS_GAIN_DEG,
+                "stretches": MIN_STRETCHES_GAIN_DEG}
 
 
 def _fit_search_step(step: str, cal: NetCalibration, cat: Category, observations, scans, labels_gt,
                      R_gt: np.ndarray, fold: np.ndarray, seed: int) -> tuple[bool, list | None]:
     """(whether predict takes the search's step ``step`` of :data:`SEARCH_STEPS`, the root's faces
-    or shifts, the others as ``cal`` has them; the training scans' mean part rotation error
+    or shifts or the template's stretches, the others as ``cal`` has them; the training scans' mean part rotation error
     without and with it, degrees, or None where predict takes no search's poses): each scan
     searched with a template built without its fold (:func:`_held_out_parts`) and scored as the
     evaluation scores it (:func:`_scored`); kept where the error drops by the step's gain."""
@@ -1234,7 +1252,9 @@ def _fit_search_step(step: str, cal: NetCalibration, cat: Category, observations
 def _fit_search_steps(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
                       fold: np.ndarray, seed: int) -> NetCalibration:
     """``cal`` with each of :data:`SEARCH_STEPS` fitted in turn (:func:`_fit_search_step`), each
-    with the ones before it as fitted: its flag and its cross-validated figures."""
+    with the ones before it as fitted and the ones after it off (as a first fit has them, so that
+    fitting again makes the same choices): its flag and its cross-validated figures."""
+    cal = dataclasses.replace(cal, **{step: False for step in SEARCH_STEPS})
     for step in SEARCH_STEPS:
         used, figures = _fit_search_step(step, cal, cat, observations, scans, labels_gt, R_gt, fold, seed)
         cal = dataclasses.replace(cal, **{step: used, f"{step}_cross_validated": figures})
@@ -1291,8 +1311,8 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
                    seed: int = 0) -> NetCalibration:
     """``calibration`` (of ``net``, by :func:`calibrate_net` on these ``scans`` with this sampling)
     with its last steps fitted again, the rest kept: whether to search again from the root's
-    faces, then from its shifts (where it has a template), then the state correction; for a model
-    calibrated before them."""
+    faces, then from its shifts, then with the template stretched (where it has a template), then
+    the state correction; for a model calibrated before them."""
     cat = get_category(category)
     observations, labels_gt, R_gt = _observed(net, scans, num_points, seed, drop_strays=calibration.drop_strays)
     fold = _instance_folds(scans, seed)[1]
@@ -1304,6 +1324,6 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
 
 
 __all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
-           "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_ROOT_SHIFTS_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_DEG",
-           "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration", "OTHER_MODE_DEG", "Observation", "SecondMode", "assemble",
+           "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_ROOT_SHIFTS_GAIN_DEG", "MIN_STRETCHES_GAIN_DEG",
+           "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration", "OTHER_MODE_DEG", "Observation", "SecondMode", "assemble",
            "calibrate_net", "calibrated_parts", "fit_last_steps", "observe", "posed_parts"]

@@ -374,12 +374,13 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
 
 def calibration_records(calibration) -> dict:
     """The record entries of a calibration's second frame mode, frame corrections, part template,
-    root's faces and shifts (each: whether used, and the cross-validated mean part rotation error
+    root's faces and shifts and template's stretches (each: whether used, and the cross-validated mean part rotation error
     without and with it) and state correction (each None where it has none), and whether predict drops stray
     returns from its sample."""
     states = None if calibration is None else calibration.state_correction
     faces = None if calibration is None else calibration.root_faces_cross_validated
     shifts = None if calibration is None else calibration.root_shifts_cross_validated
+    stretches = None if calibration is None else calibration.stretches_cross_validated
     return {"calibration_second_mode": second_mode_record(calibration),
             "calibration_frames": frames_record(calibration),
             "calibration_template": template_record(calibration),
@@ -387,6 +388,8 @@ def calibration_records(calibration) -> dict:
                                                                   "cross_validated": faces},
             "calibration_root_shifts": None if shifts is None else {"used": bool(calibration.root_shifts),
                                                                     "cross_validated": shifts},
+            "calibration_stretches": None if stretches is None else {"used": bool(calibration.stretches),
+                                                                     "cross_validated": stretches},
             "calibration_state_correction": None if states is None else states.to_dict(),
             "calibration_drop_strays": None if calibration is None else bool(calibration.drop_strays)}
 

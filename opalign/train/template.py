@@ -19,7 +19,10 @@ root's turns a frame read off every point toward the part's angle. And where it 
 root shifted across its horizontal axes (:func:`search_from_shifts`): the network's calibrated
 offsets leave a box a quarter of its width off where a door open wide moves the points' centre,
 beyond what the root refinement's few ICP steps recover, and the door is then searched about a
-hinge in the wrong place.
+hinge in the wrong place. And where it says so, with the template stretched along its vertical
+and horizontal axes (:func:`search_from_stretches`): pooled over instances, it has their mean
+proportions, and a lower or taller instance's moving parts are searched about hinges at the wrong
+height.
 Each observed point then takes the label of the part that explains it best, a moving part only
 where it is nearer by a calibrated margin (:func:`part_labels`): a template pooled over
 instances blurs each moving part into the space that other instances' root parts fill, so that
@@ -50,6 +53,13 @@ from .boxframe import align_to_faces, normal_rows
 #: root at its centre. Of 0.08, 0.15 and 0.25, 0.15 lowered the safe's rotation error most on 100
 #: test scans (22.5 -> 19.8, each shift's root refined; 20.3 and 20.4 at the others).
 SHIFT_FRACTION = 0.15
+#: The template's stretches :func:`search_from_stretches` tries: its canonical vertical axis (y)
+#: scaled by each of the first and its horizontal axes (x, z) together by each of the second, all
+#: nine combinations but the template itself. A template pooled over instances has the mean
+#: proportions, and on a basket lower or taller than them the handles are searched about hinges at
+#: the wrong height: on 100 validation scans of the shipped basket, y alone (three values) took
+#: its rotation error from 24.7 to 20.9 degrees, both (3 x 3) to 19.0.
+STRETCHES_VERTICAL, STRETCHES_HORIZONTAL = (0.8, 1.0, 1.25), (0.85, 1.0, 1.15)
 #: Fewest of the observed points' normals in the root part that :func:`search_from_faces` reads
 #: the root's faces from.
 MIN_FACE_NORMALS = 20
@@ -154,6 +164,9 @@ class PartTemplate:
     root_turns: bool = True
     state_prior: float = 0.0
     _setup: tuple | None = field(default=None, repr=False, compare=False)
+    # Built at first use, per stretch; not an init field, so that a copy made by replace (whose
+    # biases may differ) starts without them.
+    _stretched: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def extent(self) -> float:
@@ -177,6 +190,17 @@ class PartTemplate:
                       for k, spec in enumerate(category.joints)]
             self._setup = grids, tau, coarse
         return self._setup
+
+    def stretched(self, stretch: tuple[float, float, float]) -> "PartTemplate":
+        """This template with its canonical frame scaled by ``stretch`` (x, y, z factors, > 0):
+        parts and pivots scaled, axes turned with them; built once per stretch and kept."""
+        key = tuple(float(v) for v in stretch)
+        if key not in self._stretched:
+            scale = np.array(key)
+            axes = [a * scale / np.linalg.norm(a * scale, axis=1, keepdims=True) for a in self.axes]
+            self._stretched[key] = replace(self, parts=[(p * scale).astype(np.float32) for p in self.parts],
+                                           axes=axes, pivots=[c * scale for c in self.pivots], _setup=None)
+        return self._stretched[key]
 
     def plain(self, category: Category) -> "PartTemplate":
         """This template with the search's margin and state prior off (the plain search, which
@@ -582,6 +606,27 @@ def search_from_shifts(template: PartTemplate, category: Category, found: Articu
     return best if best.cost < found.cost else found
 
 
-__all__ = ["CELL_SHARES", "MIN_FACE_NORMALS", "SHIFT_FRACTION", "UNITS", "Articulation", "PartTemplate",
-           "build_template", "fit_articulation", "part_grid", "metres_per_unit", "part_labels", "posed_sqdist",
-           "search_from_faces", "search_from_shifts"]
+def search_from_stretches(template: PartTemplate, category: Category, found: Articulation, R_root: np.ndarray,
+                          t_root: np.ndarray, points: np.ndarray, scan_scale: float = 1.0
+                          ) -> tuple[Articulation, PartTemplate]:
+    """(the fit, the template it was found with): the search (:func:`fit_articulation`) from the
+    root pose R_root (3, 3), t_root (3,) on ``points`` (n, 3) with the template stretched by each
+    of :data:`STRETCHES_VERTICAL` x :data:`STRETCHES_HORIZONTAL` (:meth:`PartTemplate.stretched`),
+    its root refined where the template refines roots: the one that explains the points best, or
+    ``found`` (the unstretched template's fit from the same pose) and ``template`` where it
+    explains them better still. Each stretch's root is refined, not only the best one's: on the
+    shipped basket's validation scans, that gave 19.0 degrees where refining the best gave 19.5."""
+    best, best_template = found, template
+    for vertical in STRETCHES_VERTICAL:
+        for horizontal in STRETCHES_HORIZONTAL:
+            if (vertical, horizontal) != (1.0, 1.0):
+                other = template.stretched((horizontal, vertical, horizontal))
+                fit = fit_articulation(other, category, R_root, t_root, points, other.use_root, scan_scale=scan_scale)
+                if fit.cost < best.cost:
+                    best, best_template = fit, other
+    return best, best_template
+
+
+__all__ = ["CELL_SHARES", "MIN_FACE_NORMALS", "SHIFT_FRACTION", "STRETCHES_HORIZONTAL", "STRETCHES_VERTICAL", "UNITS",
+           "Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid", "metres_per_unit",
+           "part_labels", "posed_sqdist", "search_from_faces", "search_from_shifts", "search_from_stretches"]

@@ -20,7 +20,7 @@ from opalign.data.strays import sample_without_strays
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
 from opalign.errors import BadInputError
 from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, MIN_ROOT_FACES_GAIN_DEG, MIN_ROOT_SHIFTS_GAIN_DEG,
-                                     SEARCH_BIASES, STATE_PRIORS,
+                                     MIN_STRETCHES_GAIN_DEG, SEARCH_BIASES, STATE_PRIORS,
                                      NetCalibration, _fit_frames, _fit_label_bias,
                                      _mode_features, _num_mode_features, _turn_classifier, assemble, calibrate_net,
                                      observe)
@@ -238,23 +238,26 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
     assert cal.template is None
     # A calibration fits on samples without stray returns, and says so.
     assert cal.drop_strays
-    # A model calibrated before frame modes, templates, the root's faces and the stray filter has
-    # none of their keys: it loads without them, and samples plainly.
+    # A model calibrated before frame modes, templates, the search's steps and the stray filter
+    # has none of their keys: it loads without them, and samples plainly.
     older = {k: v for k, v in cal.to_dict().items()
              if k not in ("second_mode", "template", "root_faces", "root_faces_cross_validated", "drop_strays",
-                          "root_shifts", "root_shifts_cross_validated")}
+                          "root_shifts", "root_shifts_cross_validated", "stretches", "stretches_cross_validated")}
     back = NetCalibration.from_dict(older, get_category("laptop"))
-    assert back.second is None and back.template is None and not back.root_faces and not back.root_shifts
+    assert back.second is None and back.template is None
+    assert not (back.root_faces or back.root_shifts or back.stretches)
     assert back.root_faces_cross_validated is None and back.root_shifts_cross_validated is None
+    assert back.stretches_cross_validated is None
     assert not back.drop_strays
     plain = {**cal.to_dict(), "drop_strays": False}
     assert NetCalibration.from_dict(plain, get_category("laptop")).to_dict() == plain
     from opalign.errors import BadInputError
 
     faced = {**cal.to_dict(), "root_faces": True, "root_faces_cross_validated": [9.0, 8.0],
-             "root_shifts": True, "root_shifts_cross_validated": [8.0, 7.0]}
+             "root_shifts": True, "root_shifts_cross_validated": [8.0, 7.0],
+             "stretches": True, "stretches_cross_validated": [7.0, 6.0]}
     assert NetCalibration.from_dict(faced, get_category("laptop")).to_dict() == faced
-    for step in ("root_faces", "root_shifts"):
+    for step in ("root_faces", "root_shifts", "stretches"):
         for figures in ([9.0], ["x", 1.0], 3.0):
             with pytest.raises(BadInputError, match=f"{step}|calibration"):
                 NetCalibration.from_dict({**faced, f"{step}_cross_validated": figures}, get_category("laptop"))
@@ -518,7 +521,7 @@ def test_a_search_setting_is_kept_where_it_lowers_the_rotation_error_by_the_gain
     assert tried is chosen if kept == 0.0 else all(found[0].R == kept for _, found in tried)
 
 
-@pytest.mark.parametrize("step", ["root_faces", "root_shifts"])
+@pytest.mark.parametrize("step", ["root_faces", "root_shifts", "stretches"])
 @pytest.mark.parametrize("errors, kept", [((9.0, 8.4), True), ((9.0, 8.6), False), ((9.0, 9.5), False)])
 def test_the_searchs_steps_are_kept_where_they_lower_the_rotation_error_by_the_gain(monkeypatch, step, errors, kept):
     from opalign.train import calibrate
@@ -526,11 +529,12 @@ def test_the_searchs_steps_are_kept_where_they_lower_the_rotation_error_by_the_g
     # The held-out searches report whether they took the step, and the error is theirs.
     monkeypatch.setattr(calibrate, "_held_out_parts", lambda cal, *args: [(None, getattr(cal, step), None, None, None)])
     monkeypatch.setattr(calibrate, "_mean_rotation", lambda labels, R, *args: errors[int(R[0])])
-    cal = dataclasses.make_dataclass("Calibration", [("template", object), ("root_faces", bool), ("root_shifts", bool)])(
-        SimpleNamespace(use_poses=True), False, False)
+    cal = dataclasses.make_dataclass("Calibration", [("template", object), ("root_faces", bool), ("root_shifts", bool),
+                                                     ("stretches", bool)])(SimpleNamespace(use_poses=True), False, False,
+                                                                           False)
     args = get_category("laptop"), [None], [None], [None], np.eye(3)[None, None], np.zeros(1, dtype=int), 0
     assert calibrate._fit_search_step(step, cal, *args) == (kept, list(errors))
-    assert MIN_ROOT_FACES_GAIN_DEG == MIN_ROOT_SHIFTS_GAIN_DEG == 0.5
+    assert MIN_ROOT_FACES_GAIN_DEG == MIN_ROOT_SHIFTS_GAIN_DEG == MIN_STRETCHES_GAIN_DEG == 0.5
     # Where predict takes no search's poses there is nothing to search again.
     assert calibrate._fit_search_step(step, SimpleNamespace(template=None), *args) == (False, None)
     assert calibrate._fit_search_step(step, SimpleNamespace(template=SimpleNamespace(use_poses=False)),

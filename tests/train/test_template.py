@@ -17,8 +17,9 @@ from scipy.spatial.transform import Rotation
 from opalign.categories import get_category
 from opalign.errors import BadInputError
 from opalign.train.boxframe import normal_rows, surface_normals
-from opalign.train.template import (COARSE_STATES, MIN_FACE_NORMALS, SHIFT_FRACTION, PartTemplate, build_template,
-                                    fit_articulation, part_labels, posed_sqdist, search_from_faces, search_from_shifts)
+from opalign.train.template import (COARSE_STATES, MIN_FACE_NORMALS, SHIFT_FRACTION, STRETCHES_HORIZONTAL,
+                                    STRETCHES_VERTICAL, PartTemplate, build_template, fit_articulation, part_labels,
+                                    posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches)
 
 
 def _box_surface(lo, hi, n, rng):
@@ -464,3 +465,44 @@ def test_the_search_from_the_roots_shifts_brings_a_shifted_root_back(side, openi
     assert again.states[0] == pytest.approx(state, abs=WASHER_STATE_STEP)
     assert np.mean(again.labels == labels) > 0.95
     assert again.cost <= found.cost
+
+
+def test_a_stretched_template_scales_its_parts_and_hinges_and_is_built_once():
+    stretch = (1.15, 0.8, 1.15)
+    stretched = WASHER.stretched(stretch)
+    for part, original in zip(stretched.parts, WASHER.parts):
+        np.testing.assert_allclose(part, original * np.array(stretch, dtype=np.float32), rtol=1e-6)
+    np.testing.assert_allclose(stretched.pivots[0], WASHER.pivots[0] * stretch)
+    # A vertical axis stays vertical, and a slanted one turns as the frame stretches.
+    np.testing.assert_allclose(stretched.axes[0], WASHER.axes[0], atol=1e-9)
+    slanted = dataclasses.replace(WASHER, axes=[np.tile(np.array([1.0, 1.0, 0.0]) / np.sqrt(2), (2, 1))])
+    np.testing.assert_allclose(slanted.stretched(stretch).axes[0][0], np.array([1.15, 0.8, 0.0]) / np.hypot(1.15, 0.8))
+    np.testing.assert_array_equal(stretched.states[0], WASHER.states[0])
+    assert WASHER.stretched(stretch) is stretched
+    # A copy with other biases builds its own.
+    assert dataclasses.replace(WASHER, search_bias=0.3).stretched(stretch).search_bias == 0.3
+
+
+@settings(max_examples=8, deadline=None)
+@given(side=st.sampled_from(["left", "right"]), opening=st.floats(0.4, 1.6),
+       vertical=st.sampled_from(STRETCHES_VERTICAL), horizontal=st.sampled_from(STRETCHES_HORIZONTAL),
+       seed=st.integers(0, 1000))
+def test_the_search_with_the_template_stretched_finds_a_washer_of_other_proportions(side, opening, vertical, horizontal,
+                                                                                      seed):
+    cat = get_category("washer")
+    rng = np.random.default_rng(seed)
+    stretch = np.array([horizontal, vertical, horizontal])
+    state = -opening if side == "left" else opening
+    # The washer, its door and its hinge all scaled by one of the grid's stretches.
+    door = _rotate(WASHER_DOOR * stretch, Y, HINGES[side] * stretch, state)
+    R, t = Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
+    x, labels = _observe([WASHER_BODY * stretch, door], R, t, rng)
+    found = fit_articulation(WASHER, cat, R, t, x)
+    again, template = search_from_stretches(WASHER, cat, found, R, t, x)
+    if (vertical, horizontal) == (1.0, 1.0):
+        assert again is found and template is WASHER
+    else:
+        assert template is WASHER.stretched(tuple(stretch)) and again.cost < found.cost
+    assert again.states[0] == pytest.approx(state, abs=WASHER_STATE_STEP)
+    assert np.mean(again.labels == labels) > 0.95
+    np.testing.assert_allclose(again.R[0], R, atol=1e-9)
