@@ -15,10 +15,11 @@ nothing: it calibrates the shipped categories' models (kept in the work folder) 
 version's calibration and scores them again. ``--last-steps`` refits only the calibration's
 last steps, the search again from the root's faces, from its shifts and with the template
 stretched, and the state correction (:mod:`opalign.train.states`), on the same training scans,
-the rest of the shipped calibration kept, and scores the models again. ``--strays`` chooses again, for each shipped model, whether
-predict leaves stray returns out of its sample (:mod:`opalign.data.strays`; a calibration fitted
-since does, one fitted before did not): on a validation split (generated with seed 1, not the
-test split's 0), clean and with 3 % stray points, the setting with the lower sum of the two mean
+the rest of the shipped calibration kept, and scores the models again. ``--strays`` chooses
+again, for each shipped model, whether predict leaves stray returns out of its sample
+(:mod:`opalign.data.strays`; a calibration fitted since does, one fitted before did not): on the
+generator's validation split (300 scans of 30 objects that neither the training nor the test
+split shows), clean and with 3 % stray points, the setting with the lower sum of the two mean
 rotation errors; then it scores the model on the test split. ``--ship MODEL.pt`` trains
 nothing: it scores a model that ``opalign train`` wrote (its category's, the one category given)
 and ships it with a record made from the model's own (its command, config, steps, wall time).
@@ -55,15 +56,15 @@ def _log_progress(category: str, log: logging.Logger, every: int = 100):
     return progress
 
 
-def _test_dir(work: Path, category: str, num: int, seed: int = 0, name: str = "test") -> Path:
-    """<work>/<name>/<category>: ``num`` scans of the generator's test split with ``seed``, made
-    once (a stamp says they are complete)."""
+def _test_dir(work: Path, category: str, num: int, seed: int = 0, split: str = "test") -> Path:
+    """<work>/<split>/<category>: ``num`` scans of the generator's split ``split`` with ``seed``,
+    made once (a stamp says they are complete)."""
     from opalign.data.generate import generate_dataset
 
-    folder = work / name / category
+    folder = work / split / category
     stamp = folder / f".complete-{num}"
     if not stamp.exists():
-        generate_dataset(category, num, folder, seed=seed, split="test", workers=2)
+        generate_dataset(category, num, folder, seed=seed, split=split, workers=2)
         stamp.touch()
     return folder
 
@@ -154,8 +155,10 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     return score_and_ship(category, model, calibration, record, args)
 
 
-#: What ``--strays`` chooses on: the validation split's seed and the stray points' share.
-VALIDATION_SEED, VALIDATION_STRAYS = 1, 0.03
+#: What ``--strays`` chooses on: the validation split's scans (30 objects that neither the
+#: training nor the test split shows; the first choice, on 100 scans of the test split's first ten
+#: objects in other views, read too few objects), its seed, and the stray points' share.
+VALIDATION_SCANS, VALIDATION_SEED, VALIDATION_STRAYS = 300, 1, 0.03
 
 
 def choose_strays(category: str, args, log: logging.Logger) -> dict:
@@ -168,7 +171,7 @@ def choose_strays(category: str, args, log: logging.Logger) -> dict:
     from opalign.eval.runner import evaluate_dir
     from opalign.methods.opalign import OPAlignMethod
 
-    folder = _test_dir(Path(args.work), category, args.test_scans, VALIDATION_SEED, "validation")
+    folder = _test_dir(Path(args.work), category, VALIDATION_SCANS, VALIDATION_SEED, "val")
     out = Path(args.out)
     method = OPAlignMethod.load(str(out / f"{category}.pt"))
     figures = {}
@@ -185,8 +188,8 @@ def choose_strays(category: str, args, log: logging.Logger) -> dict:
     record = json.loads((out / f"{category}.json").read_text())
     record["strays_chosen"] = {
         "opalign_version": __version__, "command": " ".join(["python", *sys.argv]), "drop_strays": drop,
-        "validation": f"opalign generate --category {category} --num {args.test_scans} --seed {VALIDATION_SEED} "
-                      f"--split test",
+        "validation": f"opalign generate --category {category} --num {VALIDATION_SCANS} --seed {VALIDATION_SEED} "
+                      f"--split val",
         "rotation_deg_clean_and_stray": figures}
     return score_and_ship(category, model, method.calibration_, record, args)
 

@@ -394,8 +394,9 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "filter keeps it on (its training scans' 2048-point pools leave no room for the reference, "
                   "so it fits on plain samples); for the models calibrated before it, `scripts/"
                   "train_models.py --strays` chose the setting whose mean part rotation errors, clean plus "
-                  "with 3 % of the points stray, sum lower on a validation split (100 scans generated with "
-                  "seed 1, not the test split's 0). Those validation figures:", "",
+                  "with 3 % of the points stray, sum lower on the validation split (`opalign generate --split "
+                  "val`: 300 scans of 30 objects that neither the training nor the test split shows). Those "
+                  "validation figures:", "",
                   *strays_table(), "",
                   "## The calibration's state correction", "",
                   "The states the articulation search finds regress toward the middle of their range "

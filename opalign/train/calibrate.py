@@ -298,7 +298,8 @@ class NetCalibration:
         calibration again. True for a calibration fitted since the filter, though the training
         scans' pools (``TrainConfig.pool_points``, 2048) leave no room for the filter's reference,
         so that it fits on plain samples as the shipped models did (for which a validation split
-        chose the filter for eight of nine: scripts/train_models.py --strays); False for a model
+        chose the filter for eight of nine, all but the suitcase: scripts/train_models.py
+        --strays); False for a model
         calibrated before the filter, unless that choice was made again.
     """
 

@@ -13,6 +13,7 @@ Modules: ``meshes`` (primitives), ``objects`` (one procedural model per category
 from .dataset import (
     SCANS_PER_INSTANCE,
     TEST_FIRST_INSTANCE,
+    VAL_FIRST_INSTANCE,
     default_instances,
     generate_dataset,
     generate_scan,
@@ -31,6 +32,7 @@ __all__ = [
     "SCANS_PER_INSTANCE",
     "SensorParams",
     "TEST_FIRST_INSTANCE",
+    "VAL_FIRST_INSTANCE",
     "ValidationReport",
     "build_object",
     "default_instances",

@@ -27,8 +27,9 @@ from . import render
 from .objects import ArticulatedObject, build_object
 from .render import SensorParams
 
-SPLITS = ("train", "test")
+SPLITS = ("train", "test", "val")
 TEST_FIRST_INSTANCE = 1_000_000  # train instance ids are below, test ids from here on
+VAL_FIRST_INSTANCE = 2_000_000  # validation ids from here on: the splits never share an object
 SCANS_PER_INSTANCE = 10  # default number of views per instance
 MIN_PART_POINTS = 150  # a scan is redrawn until each part shows at least this many points
 FILL_RANGE = (0.35, 0.70)  # fraction of the image width the object spans
@@ -41,9 +42,11 @@ _BACKGROUND_COLORS = ((0.85, 0.85, 0.82), (0.6, 0.62, 0.65), (0.75, 0.7, 0.6), (
 
 
 def first_instance(split: str) -> int:
-    """The first instance id of ``split``: 0 for train, TEST_FIRST_INSTANCE for test."""
+    """The first instance id of ``split``: 0 for train, TEST_FIRST_INSTANCE for test,
+    VAL_FIRST_INSTANCE for val (validation: objects that neither train nor test shows, for the
+    choices made after training without looking at the test split)."""
     _check_split(split)
-    return 0 if split == "train" else TEST_FIRST_INSTANCE
+    return {"train": 0, "test": TEST_FIRST_INSTANCE, "val": VAL_FIRST_INSTANCE}[split]
 
 
 def default_instances(num: int) -> int:

@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 from opalign.categories import CATEGORIES
 from opalign.data.generate import (
     TEST_FIRST_INSTANCE,
+    VAL_FIRST_INSTANCE,
     generate_dataset,
     generate_scan,
     generate_scans,
@@ -119,10 +120,12 @@ def test_validation_catches_wrong_ground_truth(laptop_records):
         assert any(word in p for p in report.problems), (name, report.problems)
 
 
-def test_instances_of_train_and_test_are_disjoint():
+def test_instances_of_train_test_and_val_are_disjoint():
     train = {int(r["instance"]) for r in generate_scans("scissors", 4, instances=2, split="train")}
     test = {int(r["instance"]) for r in generate_scans("scissors", 4, instances=2, split="test")}
+    val = {int(r["instance"]) for r in generate_scans("scissors", 4, instances=2, split="val")}
     assert train == {0, 1} and test == {TEST_FIRST_INSTANCE, TEST_FIRST_INSTANCE + 1}
+    assert val == {VAL_FIRST_INSTANCE, VAL_FIRST_INSTANCE + 1}
 
 
 def test_same_arguments_same_scan_and_seed_changes_it(laptop_records):
@@ -200,7 +203,7 @@ def test_camera_placement_ranges():
 
 def test_bad_arguments(tmp_path):
     with pytest.raises(BadInputError, match="split"):
-        generate_scan("laptop", 0, instances=1, split="val")
+        generate_scan("laptop", 0, instances=1, split="validation")
     with pytest.raises(BadInputError, match="unknown category"):
         generate_dataset("toaster", 1, tmp_path)
     with pytest.raises(BadInputError):
