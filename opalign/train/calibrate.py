@@ -1085,7 +1085,8 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     articulation search's part template, built in
     each of ``units_tried`` (:data:`opalign.train.template.UNITS`) at each of ``cell_shares``
     (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent, and whether
-    to search again from the root's faces; ``states``: fit the state correction (all four False:
+    to search again (:data:`SEARCH_STEPS`: from the root's faces, from its shifts, with the
+    template stretched); ``states``: fit the state correction (all four False:
     the paper's calibration).
     ``deadline``: the :func:`time.monotonic` time by which the template's builds must end (a
     training run's time budget): a build after the first is tried only where the longest one

@@ -57,8 +57,9 @@ SHIFT_FRACTION = 0.15
 #: scaled by each of the first and its horizontal axes (x, z) together by each of the second, all
 #: nine combinations but the template itself. A template pooled over instances has the mean
 #: proportions, and on a basket lower or taller than them the handles are searched about hinges at
-#: the wrong height: on 100 validation scans of the shipped basket, y alone (three values) took
-#: its rotation error from 24.7 to 20.9 degrees, both (3 x 3) to 19.0.
+#: the wrong height: on 100 scans of the shipped basket (the test split's, seed 1), y alone (three
+#: values) took its rotation error from 24.7 to 20.9 degrees, both (3 x 3) to 19.0; the
+#: calibration keeps the stretches only where its cross-validation says they help.
 STRETCHES_VERTICAL, STRETCHES_HORIZONTAL = (0.8, 1.0, 1.25), (0.85, 1.0, 1.15)
 #: Fewest of the observed points' normals in the root part that :func:`search_from_faces` reads
 #: the root's faces from.
@@ -614,8 +615,8 @@ def search_from_stretches(template: PartTemplate, category: Category, found: Art
     of :data:`STRETCHES_VERTICAL` x :data:`STRETCHES_HORIZONTAL` (:meth:`PartTemplate.stretched`),
     its root refined where the template refines roots: the one that explains the points best, or
     ``found`` (the unstretched template's fit from the same pose) and ``template`` where it
-    explains them better still. Each stretch's root is refined, not only the best one's: on the
-    shipped basket's validation scans, that gave 19.0 degrees where refining the best gave 19.5."""
+    explains them better still. Each stretch's root is refined, not only the best one's: on those
+    100 basket scans, that gave 19.0 degrees where refining the best gave 19.5."""
     best, best_template = found, template
     for vertical in STRETCHES_VERTICAL:
         for horizontal in STRETCHES_HORIZONTAL:
