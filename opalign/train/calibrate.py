@@ -158,6 +158,10 @@ MIN_ROOT_SHIFTS_GAIN_DEG = 0.5
 #: The same for the template's stretches (:func:`opalign.train.template.search_from_stretches`),
 #: which cost predict eight more searches.
 MIN_STRETCHES_GAIN_DEG = 0.5
+#: The search's further steps, in the order predict's calibration fits them, by their
+#: NetCalibration flag (``<step>`` and ``<step>_cross_validated``), and the gain that keeps each.
+SEARCH_STEPS = {"root_faces": MIN_ROOT_FACES_GAIN_DEG, "root_shifts": MIN_ROOT_SHIFTS_GAIN_DEG,
+                "stretches": MIN_STRETCHES_GAIN_DEG}
 
 
 @dataclass
@@ -337,13 +341,9 @@ class NetCalibration:
             "box_frame": bool(self.box_frame),
             "frames_cross_validated": self.frames_cross_validated,
             "state_correction": None if self.state_correction is None else self.state_correction.to_dict(),
-            "root_faces": bool(self.root_faces),
-            "root_faces_cross_validated": self.root_faces_cross_validated,
             "drop_strays": bool(self.drop_strays),
-            "root_shifts": bool(self.root_shifts),
-            "root_shifts_cross_validated": self.root_shifts_cross_validated,
-            "stretches": bool(self.stretches),
-            "stretches_cross_validated": self.stretches_cross_validated,
+            **{step: bool(getattr(self, step)) for step in SEARCH_STEPS},
+            **{f"{step}_cross_validated": getattr(self, f"{step}_cross_validated") for step in SEARCH_STEPS},
         }
 
     def for_observation(self, obs: Observation) -> "NetCalibration":
@@ -397,12 +397,13 @@ class NetCalibration:
             if v is not None and len(v) != 2:
                 raise BadInputError(f"not a calibration of the opalign method ({key}_cross_validated holds two "
                                     "figures)")
-        # Models calibrated before the root's faces and shifts and the template's stretches
-        # existed searched once, and before the stray filter sampled plainly.
+        # Models calibrated before a search step existed did without it, and before the stray
+        # filter sampled plainly.
         return cls(parts, labels, source, axes, pivots, errors, second, template, views,
-                   bool(obj.get("box_frame", False)), figures, states, bool(obj.get("root_faces", False)),
-                   steps["root_faces"], bool(obj.get("drop_strays", False)), bool(obj.get("root_shifts", False)),
-                   steps["root_shifts"], bool(obj.get("stretches", False)), steps["stretches"])
+                   bool(obj.get("box_frame", False)), figures, states,
+                   drop_strays=bool(obj.get("drop_strays", False)),
+                   **{step: bool(obj.get(step, False)) for step in SEARCH_STEPS},
+                   **{f"{step}_cross_validated": v for step, v in steps.items()})
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -1228,18 +1229,14 @@ def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_g
     return assembled
 
 
-#: The search's further steps, by their NetCalibration flag, and the gain that keeps each.
-SEARCH_STEPS = {"root_faces": MIN_ROOT_FACES_GAIN_DEG, "root_shifts": MIN_ROOT_SHIFTS_GAIN_DEG,
-                "stretches": MIN_STRETCHES_GAIN_DEG}
-
 
 def _fit_search_step(step: str, cal: NetCalibration, cat: Category, observations, scans, labels_gt,
                      R_gt: np.ndarray, fold: np.ndarray, seed: int) -> tuple[bool, list | None]:
-    """(whether predict takes the search's step ``step`` of :data:`SEARCH_STEPS`, the root's faces
-    or shifts or the template's stretches, the others as ``cal`` has them; the training scans' mean part rotation error
-    without and with it, degrees, or None where predict takes no search's poses): each scan
-    searched with a template built without its fold (:func:`_held_out_parts`) and scored as the
-    evaluation scores it (:func:`_scored`); kept where the error drops by the step's gain."""
+    """(whether predict takes the search's step ``step`` of :data:`SEARCH_STEPS`, the others as
+    ``cal`` has them; the training scans' mean part rotation error without and with it, degrees,
+    or None where predict takes no search's poses): each scan searched with a template built
+    without its fold (:func:`_held_out_parts`) and scored as the evaluation scores it
+    (:func:`_scored`); kept where the error drops by the step's gain."""
     if cal.template is None or not cal.template.use_poses:
         return False, None
     figures = []
@@ -1327,5 +1324,6 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
 
 __all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
            "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_ROOT_SHIFTS_GAIN_DEG", "MIN_STRETCHES_GAIN_DEG",
-           "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration", "OTHER_MODE_DEG", "Observation", "SecondMode", "assemble",
+           "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration", "OTHER_MODE_DEG",
+           "Observation", "SEARCH_STEPS", "SecondMode", "assemble",
            "calibrate_net", "calibrated_parts", "fit_last_steps", "observe", "posed_parts"]

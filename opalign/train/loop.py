@@ -374,22 +374,22 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
 
 def calibration_records(calibration) -> dict:
     """The record entries of a calibration's second frame mode, frame corrections, part template,
-    root's faces and shifts and template's stretches (each: whether used, and the cross-validated mean part rotation error
-    without and with it) and state correction (each None where it has none), and whether predict drops stray
-    returns from its sample."""
+    search steps (``calibration_<step>`` for each of :data:`opalign.train.calibrate.SEARCH_STEPS`:
+    whether used, and the cross-validated mean part rotation error without and with it) and state
+    correction (each None where it has none), and whether predict drops stray returns from its
+    sample."""
+    from .calibrate import SEARCH_STEPS
+
     states = None if calibration is None else calibration.state_correction
-    faces = None if calibration is None else calibration.root_faces_cross_validated
-    shifts = None if calibration is None else calibration.root_shifts_cross_validated
-    stretches = None if calibration is None else calibration.stretches_cross_validated
+    steps = {}
+    for step in SEARCH_STEPS:
+        figures = None if calibration is None else getattr(calibration, f"{step}_cross_validated")
+        steps[f"calibration_{step}"] = None if figures is None else {"used": bool(getattr(calibration, step)),
+                                                                      "cross_validated": figures}
     return {"calibration_second_mode": second_mode_record(calibration),
             "calibration_frames": frames_record(calibration),
             "calibration_template": template_record(calibration),
-            "calibration_root_faces": None if faces is None else {"used": bool(calibration.root_faces),
-                                                                  "cross_validated": faces},
-            "calibration_root_shifts": None if shifts is None else {"used": bool(calibration.root_shifts),
-                                                                    "cross_validated": shifts},
-            "calibration_stretches": None if stretches is None else {"used": bool(calibration.stretches),
-                                                                     "cross_validated": stretches},
+            **steps,
             "calibration_state_correction": None if states is None else states.to_dict(),
             "calibration_drop_strays": None if calibration is None else bool(calibration.drop_strays)}
 
