@@ -3,7 +3,8 @@
     .venv/bin/python scripts/train_models.py [--categories laptop,...] [--work build/opalign_models]
                                              [--iterations N] [--test-scans 100] [--force]
                                              [--loss JSON] [--net JSON] [--recalibrate]
-                                             [--last-steps] [--strays] [--ship MODEL.pt]
+                                             [--last-steps] [--strays] [--consensus]
+                                             [--ship MODEL.pt]
 
 Per category: generate the training scans in memory (seed 0), train, calibrate (the only GT
 use), score on a generated test split, then copy the model to
@@ -20,7 +21,10 @@ again, for each shipped model, whether predict leaves stray returns out of its s
 (:mod:`opalign.data.strays`; a calibration fitted since does, one fitted before did not): on the
 generator's validation split (300 scans of 30 objects that neither the training nor the test
 split shows), clean and with 3 % stray points, the setting with the lower sum of the two mean
-rotation errors; then it scores the model on the test split. ``--ship MODEL.pt`` trains
+rotation errors; then it scores the model on the test split. ``--consensus`` chooses, on the same
+scans, which of a few samples' predictions predict keeps (:mod:`opalign.train.consensus`): the
+rule with the lowest sum of the two, the first sample alone unless another rule lowers the sum
+by MIN_CONSENSUS_GAIN_DEG (it costs their time). ``--ship MODEL.pt`` trains
 nothing: it scores a model that ``opalign train`` wrote (its category's, the one category given)
 and ships it with a record made from the model's own (its command, config, steps, wall time).
 
@@ -194,6 +198,59 @@ def choose_strays(category: str, args, log: logging.Logger) -> dict:
     return score_and_ship(category, model, method.calibration_, record, args)
 
 
+#: What a consensus rule must lower the sum of the validation split's clean and stray mean
+#: rotation errors by (degrees) to be kept over the first sample alone, which takes a third of
+#: the time.
+MIN_CONSENSUS_GAIN_DEG = 0.5
+
+
+def choose_consensus(category: str, args, log: logging.Logger) -> dict:
+    """The consensus rule of the shipped model of ``category`` (:mod:`opalign.train.consensus`):
+    each rule's mean rotation errors on the validation split (``--strays``'), clean and with
+    VALIDATION_STRAYS of the points stray, read off the same samples' predictions; the model
+    shipped with the chosen rule and scored on the test split."""
+    import dataclasses
+
+    import numpy as np
+
+    from opalign.data.io import read_scan
+    from opalign.eval.metrics import score_scan
+    from opalign.eval.perturb import Perturbation
+    from opalign.eval.runner import list_scans
+    from opalign.methods.opalign import OPAlignMethod
+    from opalign.train.consensus import CONSENSUS_RULES, SAMPLES, chosen_sample
+
+    folder = _test_dir(Path(args.work), category, VALIDATION_SCANS, VALIDATION_SEED, "val")
+    out = Path(args.out)
+    method = OPAlignMethod.load(str(out / f"{category}.pt"))
+    errors = {rule: [[], []] for rule in CONSENSUS_RULES}
+    for column, noise in enumerate((None, Perturbation(outlier_share=VALIDATION_STRAYS))):
+        # As evaluate_dir perturbs: seeded by the scan's place in the sorted list.
+        for index, path in enumerate(list_scans(str(folder))):
+            scan = read_scan(path)
+            points = scan.points if noise is None else noise.apply(scan.points, index)
+            candidates = method.sample_predictions(points, SAMPLES)
+            rotations = np.stack([[p.rotation for p in pred.parts] for pred, _ in candidates])
+            for rule in CONSENSUS_RULES:
+                pred = candidates[chosen_sample(rule, rotations, [cost for _, cost in candidates])][0]
+                errors[rule][column].extend(score_scan(pred, scan.gt, category)["rot_err_deg"])
+    figures = {rule: [round(float(np.mean(e)), 3) for e in pair] for rule, pair in errors.items()}
+    best = min(CONSENSUS_RULES[1:], key=lambda rule: sum(figures[rule]))
+    rule = best if sum(figures["one"]) - sum(figures[best]) >= MIN_CONSENSUS_GAIN_DEG else "one"
+    method.calibration_ = dataclasses.replace(method.calibration_, consensus=rule)
+    model = Path(args.work) / f"{category}.pt"
+    method.save(str(model))
+    log.info("%s: consensus %s (rotation clean, %g stray: %s)", category, rule, VALIDATION_STRAYS, figures)
+    record = json.loads((out / f"{category}.json").read_text())
+    record["consensus_chosen"] = {
+        "opalign_version": __version__, "command": " ".join(["python", *sys.argv]), "consensus": rule,
+        "samples": SAMPLES,
+        "validation": f"opalign generate --category {category} --num {VALIDATION_SCANS} --seed {VALIDATION_SEED} "
+                      f"--split val",
+        "rotation_deg_clean_and_stray": figures}
+    return score_and_ship(category, model, method.calibration_, record, args)
+
+
 def ship_trained(category: str, path: str, args, log: logging.Logger) -> dict:
     """Score the model ``opalign train`` wrote at ``path`` and ship it, its record built from the
     model's own: the command that made it, and the `opalign train` line that trains its config
@@ -258,6 +315,9 @@ def main() -> None:
                              "calibration kept")
     parser.add_argument("--strays", action="store_true",
                         help="choose again on a validation split whether each shipped model drops stray returns")
+    parser.add_argument("--consensus", action="store_true",
+                        help="choose on the validation split which of a few samples' predictions each shipped model "
+                             "keeps")
     parser.add_argument("--ship", metavar="MODEL.pt",
                         help="score and ship this model that `opalign train` wrote (one category), no training")
     parser.add_argument("--loss", help="JSON object of LossConfig fields, merged into the default recipe's")
@@ -280,9 +340,9 @@ def main() -> None:
             continue
         out = Path(args.out)
         shipped = (out / f"{category}.pt").exists() and (out / f"{category}.json").exists()
-        if args.strays:
+        if args.strays or args.consensus:
             if shipped:
-                record = choose_strays(category, args, log)
+                record = (choose_strays if args.strays else choose_consensus)(category, args, log)
                 log.info("%s: test rotation now %.2f deg", category, record["test"]["rot_err_deg"])
             continue
         if args.recalibrate or args.last_steps:

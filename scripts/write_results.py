@@ -312,6 +312,20 @@ def strays_table() -> list[str]:
     return lines
 
 
+def consensus_table() -> list[str]:
+    """Which of a few samples' predictions each shipped model's predict keeps, and the validation
+    figures it was chosen on, from its record."""
+    from opalign.train.consensus import CONSENSUS_RULES
+
+    lines = ["| category | keeps | " + " | ".join(f"{rule}, clean / 3 % stray (deg)" for rule in CONSENSUS_RULES) + " |",
+             "|---|---|" + "---|" * len(CONSENSUS_RULES)]
+    for category, c in _shipped_records("consensus_chosen"):
+        figures = c["rotation_deg_clean_and_stray"]
+        lines.append(f"| {category} | {c['consensus']} | "
+                     + " | ".join("{:.2f} / {:.2f}".format(*figures[rule]) for rule in CONSENSUS_RULES) + " |")
+    return lines
+
+
 def _best(figures: dict, named) -> float:
     """The least of the figures whose way's name ``named(name)`` says; NaN where none is."""
     return min((v for k, v in figures.items() if named(k)), default=float("nan"))
@@ -398,6 +412,17 @@ def write_markdown(summaries: dict[str, list[dict]], ablation: list[dict], comma
                   "val`: 300 scans of 30 objects that neither the training nor the test split shows). Those "
                   "validation figures:", "",
                   *strays_table(), "",
+                  "## The consensus over samples", "",
+                  "The network reads a 1024-point sample of a scan, and what it makes of a box-like "
+                  "object's frame turns with the sample. Where a scan holds more points than a sample, "
+                  "each opalign model's predict may read three (seeds 0, 1, 2), run the whole method on each and keep "
+                  "one prediction: the medoid (the one whose part rotations lie nearest the others') or "
+                  "the one whose articulation search explains its sample best (the lowest fit cost; "
+                  "opalign.train.consensus). `scripts/train_models.py --consensus` chose the rule per "
+                  "model on the validation split, clean and with 3 % of the points stray, the first "
+                  "sample alone (one) unless a rule lowers the sum of the two by 0.5 degrees "
+                  "(it takes three times the time):", "",
+                  *consensus_table(), "",
                   "## The calibration's state correction", "",
                   "The states the articulation search finds regress toward the middle of their range "
                   "(its template is pooled over instances). Each opalign model's calibration fits, per "

@@ -84,3 +84,17 @@ def test_the_strays_table_gives_the_choice_and_its_validation_figures(monkeypatc
     monkeypatch.setattr(script, "_shipped_records", lambda key: iter(records[key]))
     lines = script.strays_table()
     assert lines[2:] == ["| oven | no | 8.50 / 9.80 | 11.20 / 9.10 |", "| scissors | yes | 4.40 / 62.05 | 4.40 / 4.59 |"]
+
+
+def test_the_consensus_table_gives_the_rule_and_each_rules_validation_figures(monkeypatch):
+    script = _script()
+    records = {"consensus_chosen": [("safe", {"consensus": "cost", "rotation_deg_clean_and_stray":
+                                              {"one": [19.7, 20.6], "medoid": [18.0, 19.1], "cost": [14.2, 15.0]}}),
+                                    ("laptop", {"consensus": "one", "rotation_deg_clean_and_stray":
+                                                {"one": [4.5, 4.3], "medoid": [4.4, 4.3], "cost": [4.45, 4.2]}})]}
+    monkeypatch.setattr(script, "_shipped_records", lambda key: iter(records[key]))
+    lines = script.consensus_table()
+    assert lines[0] == ("| category | keeps | one, clean / 3 % stray (deg) | medoid, clean / 3 % stray (deg) "
+                        "| cost, clean / 3 % stray (deg) |")
+    assert lines[2:] == ["| safe | cost | 19.70 / 20.60 | 18.00 / 19.10 | 14.20 / 15.00 |",
+                         "| laptop | one | 4.50 / 4.30 | 4.40 / 4.30 | 4.45 / 4.20 |"]

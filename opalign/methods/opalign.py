@@ -5,7 +5,9 @@
 deterministic; stray returns left out where the calibration says, :mod:`opalign.data.strays`),
 normalises them, runs the network, applies the calibration
 (:mod:`opalign.train.calibrate`), maps the result back to the scan's frame and units, and gives
-every input point the label of its nearest sampled point. A model file is a checkpoint of
+every input point the label of its nearest sampled point. Where the calibration keeps a
+consensus rule (:mod:`opalign.train.consensus`), it does so for a few samples and keeps one
+prediction. A model file is a checkpoint of
 :mod:`opalign.train.checkpoint` (kind "model").
 """
 
@@ -97,28 +99,66 @@ class OPAlignMethod(Method):
         return self
 
     # -------------------------------------------------------------- predict
-    def predict(self, points: np.ndarray) -> Prediction:
+    def _check_fitted(self) -> None:
         if not hasattr(self, "net_"):
             raise NotFittedError(f"the opalign method for {self.category!r} is neither fitted nor loaded")
+
+    def predict(self, points: np.ndarray) -> Prediction:
+        """The prediction the calibration's consensus rule keeps among those of
+        :meth:`sample_predictions` (:mod:`opalign.train.consensus`); its timing is the whole
+        run's, each stage summed over the samples."""
+        from ..train.consensus import SAMPLES, chosen_sample
+
+        self._check_fitted()
+        rule = self.calibration_.consensus
+        runs = self._sample_runs(points, 1 if rule == "one" else SAMPLES)
+        kept = runs[chosen_sample(rule, np.stack([[p.rotation for p in run[1]] for run in runs]),
+                                  [run[4] for run in runs])]
+        pred = self._prediction(points, kept)
+        for stage in ("sample", "network", "calibrate"):
+            pred.timing_ms[stage] = sum(run[5][stage] for run in runs)
+        pred.timing_ms["total"] = sum(v for k, v in pred.timing_ms.items() if k != "total")
+        return pred
+
+    def sample_predictions(self, points: np.ndarray, samples: int) -> list[tuple[Prediction, float | None]]:
+        """[(prediction, the articulation search's fit cost or None)]: the method run on each of
+        ``samples`` samples of the points (seeds ``seed_ ..``), or on one where the points are no
+        more than a sample (every sample would hold them all); what a consensus rule chooses
+        among."""
+        self._check_fitted()
+        return [(self._prediction(points, run), run[4]) for run in self._sample_runs(points, samples)]
+
+    def _sample_runs(self, points: np.ndarray, samples: int) -> list[tuple]:
+        """[(observation, parts, joints, the sample's labels, fit cost or None, timing_ms)] of
+        :meth:`sample_predictions`, the labels not yet given to every point."""
         from ..data.io import validate_points
-        from ..data.normalise import propagate_labels
         from ..runtime import single_threaded
         from ..train.calibrate import assemble, observe
 
         validate_points(points, self.min_points)
-        start = time.perf_counter()
         points = np.asarray(points, dtype=np.float64)
-        # One cloud is too small work for two threads (opalign.runtime), for the network and for
-        # the articulation search's kernels alike; a CUDA network is unaffected.
-        with single_threaded():
-            obs = observe(self.net_, points, self.num_points_, self.seed_, self.calibration_.drop_strays)
-            t0 = time.perf_counter()
-            parts, joints, labels_sample = assemble(self.calibration_, self.category_spec, obs)
-            t1 = time.perf_counter()
-        labels = propagate_labels(obs.sample, labels_sample, points, obs.rows)
-        t2 = time.perf_counter()
-        timing = dict(obs.timing_ms)
-        timing.update(calibrate=(t1 - t0) * 1e3, segment=(t2 - t1) * 1e3, total=(t2 - start) * 1e3)
+        runs = []
+        for seed in range(self.seed_, self.seed_ + (1 if len(points) <= self.num_points_ else samples)):
+            # One cloud is too small work for two threads (opalign.runtime), for the network and
+            # for the articulation search's kernels alike; a CUDA network is unaffected.
+            with single_threaded():
+                obs = observe(self.net_, points, self.num_points_, seed, self.calibration_.drop_strays)
+                start = time.perf_counter()
+                parts, joints, labels, cost = assemble(self.calibration_, self.category_spec, obs)
+            runs.append((obs, parts, joints, labels, cost,
+                         {**obs.timing_ms, "calibrate": (time.perf_counter() - start) * 1e3}))
+        return runs
+
+    def _prediction(self, points: np.ndarray, run: tuple) -> Prediction:
+        """The prediction of one of :meth:`_sample_runs`, every point given its nearest sampled
+        point's label; timing_ms: the run's stages, "segment" and their "total"."""
+        from ..data.normalise import propagate_labels
+
+        obs, parts, joints, labels_sample, _, timing = run
+        start = time.perf_counter()
+        labels = propagate_labels(obs.sample, labels_sample, np.asarray(points, dtype=np.float64), obs.rows)
+        timing = {**timing, "segment": (time.perf_counter() - start) * 1e3}
+        timing["total"] = sum(timing.values())
         return Prediction(self.category, self.name, parts, joints, labels, timing)
 
     # ------------------------------------------------------------ save/load

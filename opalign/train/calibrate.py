@@ -97,6 +97,7 @@ from .modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fi
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
                        posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches)
 from .boxframe import face_frames, surface_normals
+from .consensus import CONSENSUS_RULES
 from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
 from .states import StateCorrection, fit_lines
 from .views import TEMPLATE_WEIGHTS, ViewPrior, block_of, nearest_view_deg, views_from_list
@@ -305,6 +306,11 @@ class NetCalibration:
         chose the filter for eight of nine, all but the suitcase: scripts/train_models.py
         --strays); False for a model
         calibrated before the filter, unless that choice was made again.
+    consensus: which of :data:`opalign.train.consensus.SAMPLES` samples' predictions predict
+        keeps where a scan holds more points than a sample (:mod:`opalign.train.consensus`), a
+        rule of :data:`opalign.train.consensus.CONSENSUS_RULES` chosen on a validation split
+        (scripts/train_models.py --consensus); "one" (the first sample alone) for a model
+        calibrated before it, or where no rule gained.
     """
 
     parts: Calibration
@@ -326,6 +332,7 @@ class NetCalibration:
     root_shifts_cross_validated: list | None = None
     stretches: bool = False
     stretches_cross_validated: list | None = None
+    consensus: str = "one"
 
     def to_dict(self) -> dict:
         return {
@@ -342,6 +349,7 @@ class NetCalibration:
             "frames_cross_validated": self.frames_cross_validated,
             "state_correction": None if self.state_correction is None else self.state_correction.to_dict(),
             "drop_strays": bool(self.drop_strays),
+            "consensus": str(self.consensus),
             **{step: bool(getattr(self, step)) for step in SEARCH_STEPS},
             **{f"{step}_cross_validated": getattr(self, f"{step}_cross_validated") for step in SEARCH_STEPS},
         }
@@ -397,13 +405,17 @@ class NetCalibration:
             if v is not None and len(v) != 2:
                 raise BadInputError(f"not a calibration of the opalign method ({key}_cross_validated holds two "
                                     "figures)")
-        # Models calibrated before a search step existed did without it, and before the stray
-        # filter sampled plainly.
+        consensus = obj.get("consensus", "one")
+        if consensus not in CONSENSUS_RULES:
+            raise BadInputError(f"not a calibration of the opalign method (consensus {consensus!r} is none of "
+                                f"{', '.join(CONSENSUS_RULES)})")
+        # Models calibrated before a search step existed did without it, before the stray
+        # filter sampled plainly, and before the consensus read one sample.
         return cls(parts, labels, source, axes, pivots, errors, second, template, views,
                    bool(obj.get("box_frame", False)), figures, states,
                    drop_strays=bool(obj.get("drop_strays", False)),
                    **{step: bool(obj.get(step, False)) for step in SEARCH_STEPS},
-                   **{f"{step}_cross_validated": v for step, v in steps.items()})
+                   **{f"{step}_cross_validated": v for step, v in steps.items()}, consensus=consensus)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -563,8 +575,10 @@ def _network_joint(cal: NetCalibration, k: int, spec, obs: Observation, R: np.nd
 
 
 def assemble(cal: NetCalibration, category: Category, obs: Observation
-             ) -> tuple[list[PartPose], list[JointEstimate], np.ndarray]:
-    """Parts, joints and the sample's labels (n,) int64, category order, scan frame.
+             ) -> tuple[list[PartPose], list[JointEstimate], np.ndarray, float | None]:
+    """Parts, joints and the sample's labels (n,) int64, category order, scan frame; and the
+    articulation search's fit cost (:class:`opalign.train.template.Articulation`), None where
+    the calibration runs no search.
 
     A calibration with a second mode first picks the observation's
     (:meth:`NetCalibration.for_observation`), and one with a view prior turns its frame
@@ -579,12 +593,12 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     A calibration with a state correction last moves each child part as its joint's line says.
     """
     assembled = _assembled_parts(cal, category, obs)
-    _, R, t, _, labels = assembled
+    _, R, t, found, labels = assembled
     joints = _assembled_joints(assembled, category, obs)
     if cal.state_correction is not None and cal.state_correction.used:
         R, t, joints = cal.state_correction.corrected(category, R, t, joints)
     parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
-    return parts, joints, labels
+    return parts, joints, labels, None if found is None else found.cost
 
 
 def _assembled_parts(cal: NetCalibration, category: Category, obs: Observation) -> tuple:

@@ -209,6 +209,40 @@ def test_predict_samples_as_the_calibration_says(monkeypatch):
 
     monkeypatch.setattr(calibrate, "sample_without_strays", spy)
     for drop in (False, True):
-        method.calibration_ = dataclasses.replace(method.calibration_, drop_strays=drop)
+        # One sample (the consensus over several is tested below).
+        method.calibration_ = dataclasses.replace(method.calibration_, drop_strays=drop, consensus="one")
         method.predict(points)
         assert calls == ([len(points)] if drop else [])
+
+
+@pytest.mark.parametrize("rule", ["one", "medoid", "cost"])
+def test_predict_keeps_the_sample_prediction_its_consensus_rule_chooses(rule):
+    """The shipped suitcase's sample scan (tens of thousands of points) under each rule: predict
+    gives the prediction of :meth:`sample_predictions` that the rule chooses, the first sample's
+    for "one", its total time the sum of its stages; a cloud no larger than a sample is read
+    once, whatever the rule."""
+    import dataclasses
+
+    from opalign.data import sample_scan
+    from opalign.data.io import read_scan
+    from opalign.methods.registry import load_model
+    from opalign.train.consensus import SAMPLES, chosen_sample
+
+    method = load_model("opalign", "suitcase")
+    method.calibration_ = dataclasses.replace(method.calibration_, consensus=rule)
+    points = read_scan(sample_scan("suitcase")).points
+    candidates = method.sample_predictions(points, SAMPLES)
+    assert len(candidates) == SAMPLES and all(cost is not None for _, cost in candidates)
+    # The samples differ, and so do their fits.
+    assert len({cost for _, cost in candidates}) == SAMPLES
+    rotations = np.stack([[p.rotation for p in pred.parts] for pred, _ in candidates])
+    expected = candidates[0 if rule == "one" else chosen_sample(rule, rotations, [c for _, c in candidates])][0]
+    pred = method.predict(points)
+    a, b = pred.to_dict(), expected.to_dict()
+    timing = a.pop("timing_ms")
+    b.pop("timing_ms")
+    assert a == b
+    assert timing["total"] == pytest.approx(sum(v for k, v in timing.items() if k != "total"))
+    few = points[np.random.default_rng(0).choice(len(points), method.num_points_, replace=False)]
+    assert len(method.sample_predictions(few, SAMPLES)) == 1
+    assert method.predict(few).to_dict()["parts"] == method.sample_predictions(few, 1)[0][0].to_dict()["parts"]

@@ -117,7 +117,7 @@ def test_calibration_finds_the_hidden_frames_labels_and_the_better_axis(
     for scan in test:
         net.learn(scan.points, scan.rows, scan.gt)
         obs = observe(net, scan.points, NUM_POINTS, SEED)
-        parts, joints, labels = assemble(cal, get_category("laptop"), obs)
+        parts, joints, labels, _ = assemble(cal, get_category("laptop"), obs)
         gt = scan.gt
         rot_tol = 1e-5 if part_noise == 0 else 3 * part_noise
         assert np.all(rotation_error_deg(np.stack([p.rotation for p in parts]), gt.part_rotations) < rot_tol)
@@ -200,7 +200,7 @@ def test_calibration_learns_a_second_frame_mode_and_assemble_picks_it(laptop_tra
         for scan in calibration_scans(laptop_test):
             net.learn(scan.points, scan.rows, scan.gt, mode)
             obs = observe(net, scan.points, NUM_POINTS, SEED)
-            parts, _, labels = assemble(back, get_category("laptop"), obs)
+            parts, _, labels, _ = assemble(back, get_category("laptop"), obs)
             errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
             assert np.all(errors < 1e-5)
             keep = scan.gt.labels[scan.rows][obs.rows] >= 0
@@ -242,9 +242,11 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
     # has none of their keys: it loads without them, and samples plainly.
     older = {k: v for k, v in cal.to_dict().items()
              if k not in ("second_mode", "template", "root_faces", "root_faces_cross_validated", "drop_strays",
-                          "root_shifts", "root_shifts_cross_validated", "stretches", "stretches_cross_validated")}
+                          "root_shifts", "root_shifts_cross_validated", "stretches", "stretches_cross_validated",
+                          "consensus")}
     back = NetCalibration.from_dict(older, get_category("laptop"))
     assert back.second is None and back.template is None
+    assert back.consensus == "one" == cal.consensus
     assert not (back.root_faces or back.root_shifts or back.stretches)
     assert back.root_faces_cross_validated is None and back.root_shifts_cross_validated is None
     assert back.stretches_cross_validated is None
@@ -262,6 +264,12 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
             with pytest.raises(BadInputError, match=f"{step}|calibration"):
                 NetCalibration.from_dict({**faced, f"{step}_cross_validated": figures}, get_category("laptop"))
 
+    for rule in ("medoid", "cost"):
+        voted = {**cal.to_dict(), "consensus": rule}
+        assert NetCalibration.from_dict(voted, get_category("laptop")).to_dict() == voted
+    for rule in ("mean", 3, None):
+        with pytest.raises(BadInputError, match="consensus"):
+            NetCalibration.from_dict({**cal.to_dict(), "consensus": rule}, get_category("laptop"))
     with pytest.raises(BadInputError, match="basket"):
         NetCalibration.from_dict(cal.to_dict(), get_category("basket"))
     with pytest.raises(BadInputError):
@@ -275,13 +283,13 @@ def test_assemble_moves_the_lid_by_the_state_correction_it_uses(laptop_train, la
     (scan,) = calibration_scans(laptop_test[:1])
     net.learn(scan.points, scan.rows, scan.gt)
     obs = observe(net, scan.points, NUM_POINTS, SEED)
-    parts, (joint,), labels = assemble(cal, cat, obs)
+    parts, (joint,), labels, _ = assemble(cal, cat, obs)
     line = StateCorrection(np.array([1.1]), np.array([0.05]), np.array([True]), [[3.0, 2.0]])
     for use in (True, False):
         corrected = dataclasses.replace(cal, state_correction=dataclasses.replace(line, use=np.array([use])))
         back = NetCalibration.from_dict(corrected.to_dict(), cat)
         assert back.to_dict() == corrected.to_dict()
-        moved, (moved_joint,), moved_labels = assemble(back, cat, obs)
+        moved, (moved_joint,), moved_labels, _ = assemble(back, cat, obs)
         shift = 0.1 * joint.state + 0.05 if use else 0.0
         assert moved_joint.state == pytest.approx(joint.state + shift)
         np.testing.assert_array_equal(moved_labels, labels)
@@ -309,7 +317,7 @@ def test_a_second_mode_of_one_part_alone_is_found_too(laptop_train_30, laptop_te
     for mode in (None, other):
         for scan in calibration_scans(laptop_test):
             net.learn(scan.points, scan.rows, scan.gt, mode)
-            parts, _, _ = assemble(cal, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
+            parts, _, _, _ = assemble(cal, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
             errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
             assert np.all(errors < 1e-5)
 
@@ -346,7 +354,7 @@ def test_the_search_takes_over_where_the_part_level_sees_no_lid(laptop_train_30,
     for scan in calibration_scans(laptop_test):
         learn(scan)
         obs = observe(net, scan.points, NUM_POINTS, SEED)
-        parts, (joint,), labels = assemble(back, cat, obs)
+        parts, (joint,), labels, _ = assemble(back, cat, obs)
         errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
         assert errors[0] < 1e-5 and errors[1] < 12.0
         assert joint.state == pytest.approx(scan.gt.joint_states[0], abs=np.radians(12.0))
@@ -398,7 +406,7 @@ def test_the_view_prior_turns_back_frames_no_camera_could_have_seen(laptop_train
     back = NetCalibration.from_dict(cal.to_dict(), get_category("laptop"))
     for i, scan in enumerate(calibration_scans(laptop_test) * 2):
         learn(scan, i + 1)
-        parts, (joint,), _ = assemble(back, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
+        parts, (joint,), _, _ = assemble(back, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
         errors = rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations)
         assert np.all(errors < 1e-5)
         assert direction_error_deg(joint.direction, scan.gt.joint_directions[0]) < 1e-4
@@ -487,7 +495,7 @@ def test_a_second_mode_told_by_the_views_round_trips_and_picks_each_scans_mode(l
     for mode in (None, turned):
         for scan in calibration_scans(laptop_test):
             net.learn(scan.points, scan.rows, scan.gt, mode)
-            parts, _, _ = assemble(back, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
+            parts, _, _, _ = assemble(back, get_category("laptop"), observe(net, scan.points, NUM_POINTS, SEED))
             assert np.all(rotation_error_deg(np.stack([p.rotation for p in parts]), scan.gt.part_rotations) < 1e-5)
     # A classifier of view features without the views is refused; one calibrated before views
     # (geometry alone, no "views" key) loads.
