@@ -27,6 +27,24 @@ def cli():
 
 
 METHOD_HELP = "Method to use (registered plugins: see `opalign models`)."
+CONSENSUS_HELP = ("opalign only: which of three samples' predictions of a full scan to keep: one (a single sample, "
+                  "the fastest), medoid or cost [default: the model's own rule].")
+
+
+def consensus_option(func):
+    return click.option("--consensus", type=click.Choice(["one", "medoid", "cost"]), help=CONSENSUS_HELP)(func)
+
+
+def set_consensus(estimator, consensus: str | None, method: str) -> None:
+    """The opalign method's consensus rule set to ``consensus`` where given; BadInputError for a
+    method without one."""
+    from opalign.errors import BadInputError
+
+    if consensus is None:
+        return
+    if not hasattr(type(estimator), "consensus"):
+        raise BadInputError(f"--consensus is the opalign method's; the {method} method reads no samples to choose among")
+    estimator.consensus = consensus
 
 
 @cli.command()
@@ -38,8 +56,9 @@ METHOD_HELP = "Method to use (registered plugins: see `opalign models`)."
               help="Write the points coloured by part and the joint axes as edges (one scan only).")
 @click.option("--plot", type=click.Path(), help="Write three views of the prediction as a PNG (one scan only).")
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
+@consensus_option
 @handle_errors
-def predict(scans, model, method, out, save_ply, plot, device):
+def predict(scans, model, method, out, save_ply, plot, device, consensus):
     """Predict parts, joints and per-point labels of each SCAN.
 
     With no --out, prints a table per scan. A scan that cannot be read is reported (and gets
@@ -59,6 +78,7 @@ def predict(scans, model, method, out, save_ply, plot, device):
     if (save_ply or plot) and len(scans) > 1:
         raise BadInputError("--save-ply and --plot take one scan; several were given")
     estimator = load_model(method, model)
+    set_consensus(estimator, consensus, method)
     if hasattr(estimator, "to_device"):
         estimator.to_device(device)
     results, failed = [], 0
@@ -104,8 +124,9 @@ def predict(scans, model, method, out, save_ply, plot, device):
 @click.option("--outlier-spread", default=0.1, show_default=True, metavar="METRES",
               help="Standard deviation, per coordinate, of the outliers' offset.")
 @click.option("--noise-seed", default=0, show_default=True, help="Seed of the noise draws (with each scan's place).")
+@consensus_option
 @handle_errors
-def evaluate(model, data, method, out, jitter, outliers, outlier_spread, noise_seed):
+def evaluate(model, data, method, out, jitter, outliers, outlier_spread, noise_seed, consensus):
     """Run a method on every scan of DATA and score it (SPEC section 4 metrics).
 
     Prints the summary as the paper's Table 2 (IoU, rotation, translation, pivot, direction,
@@ -120,10 +141,13 @@ def evaluate(model, data, method, out, jitter, outliers, outlier_spread, noise_s
 
     perturbation = Perturbation(jitter, outliers, outlier_spread, noise_seed)
     estimator = load_model(method, model)
+    set_consensus(estimator, consensus, method)
     result = evaluate_dir(
         estimator, data, wrap=lambda it, n: progress(it, total=n, desc="evaluate", unit="scan"),
         perturbation=perturbation,
     )
+    if consensus is not None:
+        result.summary["consensus"] = consensus
     for path, problem in result.failures:
         click.echo(f"skipped: {path}: {problem}", err=True)
     if out is not None:

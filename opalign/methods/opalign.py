@@ -103,6 +103,24 @@ class OPAlignMethod(Method):
         if not hasattr(self, "net_"):
             raise NotFittedError(f"the opalign method for {self.category!r} is neither fitted nor loaded")
 
+    @property
+    def consensus(self) -> str:
+        """The consensus rule predict keeps a prediction by (:mod:`opalign.train.consensus`):
+        the model's calibration's, unless set: "one" reads a single sample, the fastest."""
+        self._check_fitted()
+        return self.calibration_.consensus
+
+    @consensus.setter
+    def consensus(self, rule: str) -> None:
+        import dataclasses
+
+        from ..train.consensus import CONSENSUS_RULES
+
+        self._check_fitted()
+        if rule not in CONSENSUS_RULES:
+            raise BadInputError(f"unknown consensus rule {rule!r} (known: {', '.join(CONSENSUS_RULES)})")
+        self.calibration_ = dataclasses.replace(self.calibration_, consensus=rule)
+
     def predict(self, points: np.ndarray) -> Prediction:
         """The prediction the calibration's consensus rule keeps among those of
         :meth:`sample_predictions` (:mod:`opalign.train.consensus`); its timing is the whole

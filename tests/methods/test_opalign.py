@@ -246,3 +246,16 @@ def test_predict_keeps_the_sample_prediction_its_consensus_rule_chooses(rule):
     few = points[np.random.default_rng(0).choice(len(points), method.num_points_, replace=False)]
     assert len(method.sample_predictions(few, SAMPLES)) == 1
     assert method.predict(few).to_dict()["parts"] == method.sample_predictions(few, 1)[0][0].to_dict()["parts"]
+
+
+def test_the_consensus_rule_is_set_on_the_loaded_model_and_checked():
+    from opalign.methods.registry import load_model
+
+    method = load_model("opalign", "washer")
+    assert method.consensus == method.calibration_.consensus == "medoid"
+    method.consensus = "cost"
+    assert method.calibration_.consensus == "cost"
+    with pytest.raises(BadInputError, match="vote"):
+        method.consensus = "vote"
+    with pytest.raises(NotFittedError):
+        OPAlignMethod("washer").consensus = "one"
