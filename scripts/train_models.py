@@ -159,7 +159,7 @@ def _calibrate_again(category: str, args, log: logging.Logger, step: str) -> dic
     return score_and_ship(category, model, calibration, record, args)
 
 
-#: What ``--strays`` chooses on: the validation split's scans (30 objects that neither the
+#: What ``--strays`` and ``--consensus`` choose on: the validation split's scans (30 objects that neither the
 #: training nor the test split shows; the first choice, on 100 scans of the test split's first ten
 #: objects in other views, read too few objects), its seed, and the stray points' share.
 VALIDATION_SCANS, VALIDATION_SEED, VALIDATION_STRAYS = 300, 1, 0.03
@@ -186,12 +186,20 @@ def choose_strays(category: str, args, log: logging.Logger) -> dict:
             for noise in (None, Perturbation(outlier_share=VALIDATION_STRAYS))]
     drop = sum(figures["on"]) < sum(figures["off"])
     method.calibration_ = dataclasses.replace(method.calibration_, drop_strays=drop)
+    log.info("%s: drop strays %s (rotation clean, %g stray: %s)", category, drop, VALIDATION_STRAYS, figures)
+    return _ship_choice(category, method, "strays_chosen", {"drop_strays": drop}, figures, args)
+
+
+def _ship_choice(category: str, method, key: str, choice: dict, figures: dict, args) -> dict:
+    """Ship ``method`` (the shipped model of ``category`` with a setting chosen on the validation
+    split) with its record's ``key`` saying what was chosen (``choice``), how, and the figures
+    (each setting's clean and stray mean rotation errors) it was chosen by; scored on the test
+    split (:func:`score_and_ship`)."""
     model = Path(args.work) / f"{category}.pt"
     method.save(str(model))
-    log.info("%s: drop strays %s (rotation clean, %g stray: %s)", category, drop, VALIDATION_STRAYS, figures)
-    record = json.loads((out / f"{category}.json").read_text())
-    record["strays_chosen"] = {
-        "opalign_version": __version__, "command": " ".join(["python", *sys.argv]), "drop_strays": drop,
+    record = json.loads((Path(args.out) / f"{category}.json").read_text())
+    record[key] = {
+        "opalign_version": __version__, "command": " ".join(["python", *sys.argv]), **choice,
         "validation": f"opalign generate --category {category} --num {VALIDATION_SCANS} --seed {VALIDATION_SEED} "
                       f"--split val",
         "rotation_deg_clean_and_stray": figures}
@@ -209,8 +217,6 @@ def choose_consensus(category: str, args, log: logging.Logger) -> dict:
     each rule's mean rotation errors on the validation split (``--strays``'), clean and with
     VALIDATION_STRAYS of the points stray, read off the same samples' predictions; the model
     shipped with the chosen rule and scored on the test split."""
-    import dataclasses
-
     import numpy as np
 
     from opalign.data.io import read_scan
@@ -221,8 +227,7 @@ def choose_consensus(category: str, args, log: logging.Logger) -> dict:
     from opalign.train.consensus import CONSENSUS_RULES, SAMPLES, chosen_sample
 
     folder = _test_dir(Path(args.work), category, VALIDATION_SCANS, VALIDATION_SEED, "val")
-    out = Path(args.out)
-    method = OPAlignMethod.load(str(out / f"{category}.pt"))
+    method = OPAlignMethod.load(str(Path(args.out) / f"{category}.pt"))
     errors = {rule: [[], []] for rule in CONSENSUS_RULES}
     for column, noise in enumerate((None, Perturbation(outlier_share=VALIDATION_STRAYS))):
         # As evaluate_dir perturbs: seeded by the scan's place in the sorted list.
@@ -237,18 +242,9 @@ def choose_consensus(category: str, args, log: logging.Logger) -> dict:
     figures = {rule: [round(float(np.mean(e)), 3) for e in pair] for rule, pair in errors.items()}
     best = min(CONSENSUS_RULES[1:], key=lambda rule: sum(figures[rule]))
     rule = best if sum(figures["one"]) - sum(figures[best]) >= MIN_CONSENSUS_GAIN_DEG else "one"
-    method.calibration_ = dataclasses.replace(method.calibration_, consensus=rule)
-    model = Path(args.work) / f"{category}.pt"
-    method.save(str(model))
+    method.consensus = rule
     log.info("%s: consensus %s (rotation clean, %g stray: %s)", category, rule, VALIDATION_STRAYS, figures)
-    record = json.loads((out / f"{category}.json").read_text())
-    record["consensus_chosen"] = {
-        "opalign_version": __version__, "command": " ".join(["python", *sys.argv]), "consensus": rule,
-        "samples": SAMPLES,
-        "validation": f"opalign generate --category {category} --num {VALIDATION_SCANS} --seed {VALIDATION_SEED} "
-                      f"--split val",
-        "rotation_deg_clean_and_stray": figures}
-    return score_and_ship(category, model, method.calibration_, record, args)
+    return _ship_choice(category, method, "consensus_chosen", {"consensus": rule, "samples": SAMPLES}, figures, args)
 
 
 def ship_trained(category: str, path: str, args, log: logging.Logger) -> dict:

@@ -31,7 +31,8 @@ class OPAlignMethod(Method):
     category: the category; iterations: training steps of ``fit`` (None: the default config's);
     config: a :class:`opalign.train.config.TrainConfig` overriding the default (its category
     must agree). ``predict`` samples as many points as training fed the network
-    (``num_points_``), seeded with :data:`opalign.train.loop.PREDICT_SEED`.
+    (``num_points_``), seeded with :data:`opalign.train.loop.PREDICT_SEED` (and the seeds after
+    it, where its consensus rule reads several samples: :attr:`consensus`).
     """
 
     name = "opalign"
