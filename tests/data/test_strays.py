@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.distance import cdist
 
@@ -70,9 +70,12 @@ def test_surface_points_stay_and_strays_go_for_points_that_pass(n, seed, share):
 
 @SETTINGS
 @given(st.integers(200, 800), seeds)
+@example(n=203, seed=14333)
 def test_far_stray_returns_never_reach_the_network(n, seed):
     clean = surface(n + REFERENCE + 2000, seed)
-    rng = np.random.default_rng(seed)
+    # Not the sample's own seed: drawn from the same stream, the strays were the sample itself for
+    # some sizes (n=203 above: every sampled point a stray, the median score a stray's).
+    rng = np.random.default_rng([seed, 1])
     far = rng.choice(len(clean), size=len(clean) // 25, replace=False)
     cloud = clean.copy()
     # Away from the box's faces (they hold the points with a zero coordinate): a metre or more off,
