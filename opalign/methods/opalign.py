@@ -14,7 +14,7 @@ prediction. A model file is a checkpoint of
 from __future__ import annotations
 
 import time
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -23,6 +23,18 @@ from ..errors import BadInputError, one_line
 from .base import Method, NotFittedError, Prediction
 
 _MODEL_KEYS = ("category", "net_config", "state", "calibration", "predict", "record")
+
+
+class _SampleRun(NamedTuple):
+    """The method run on one sample: its observation, parts, joints, the sample's labels (n,),
+    the articulation search's fit cost (None without a search), timing_ms of its stages."""
+
+    obs: object
+    parts: list
+    joints: list
+    labels: np.ndarray
+    cost: float | None
+    timing_ms: dict
 
 
 class OPAlignMethod(Method):
@@ -115,12 +127,10 @@ class OPAlignMethod(Method):
     def consensus(self, rule: str) -> None:
         import dataclasses
 
-        from ..train.consensus import CONSENSUS_RULES
+        from ..train.consensus import checked_rule
 
         self._check_fitted()
-        if rule not in CONSENSUS_RULES:
-            raise BadInputError(f"unknown consensus rule {rule!r} (known: {', '.join(CONSENSUS_RULES)})")
-        self.calibration_ = dataclasses.replace(self.calibration_, consensus=rule)
+        self.calibration_ = dataclasses.replace(self.calibration_, consensus=checked_rule(rule))
 
     def predict(self, points: np.ndarray) -> Prediction:
         """The prediction the calibration's consensus rule keeps among those of
@@ -131,11 +141,11 @@ class OPAlignMethod(Method):
         self._check_fitted()
         rule = self.calibration_.consensus
         runs = self._sample_runs(points, 1 if rule == "one" else SAMPLES)
-        kept = runs[chosen_sample(rule, np.stack([[p.rotation for p in run[1]] for run in runs]),
-                                  [run[4] for run in runs])]
+        kept = runs[chosen_sample(rule, np.stack([[p.rotation for p in run.parts] for run in runs]),
+                                  [run.cost for run in runs])]
         pred = self._prediction(points, kept)
         for stage in ("sample", "network", "calibrate"):
-            pred.timing_ms[stage] = sum(run[5][stage] for run in runs)
+            pred.timing_ms[stage] = sum(run.timing_ms[stage] for run in runs)
         pred.timing_ms["total"] = sum(v for k, v in pred.timing_ms.items() if k != "total")
         return pred
 
@@ -145,11 +155,10 @@ class OPAlignMethod(Method):
         more than a sample (every sample would hold them all); what a consensus rule chooses
         among."""
         self._check_fitted()
-        return [(self._prediction(points, run), run[4]) for run in self._sample_runs(points, samples)]
+        return [(self._prediction(points, run), run.cost) for run in self._sample_runs(points, samples)]
 
-    def _sample_runs(self, points: np.ndarray, samples: int) -> list[tuple]:
-        """[(observation, parts, joints, the sample's labels, fit cost or None, timing_ms)] of
-        :meth:`sample_predictions`, the labels not yet given to every point."""
+    def _sample_runs(self, points: np.ndarray, samples: int) -> list["_SampleRun"]:
+        """The runs of :meth:`sample_predictions`, the labels not yet given to every point."""
         from ..data.io import validate_points
         from ..runtime import single_threaded
         from ..train.calibrate import assemble, observe
@@ -164,21 +173,20 @@ class OPAlignMethod(Method):
                 obs = observe(self.net_, points, self.num_points_, seed, self.calibration_.drop_strays)
                 start = time.perf_counter()
                 parts, joints, labels, cost = assemble(self.calibration_, self.category_spec, obs)
-            runs.append((obs, parts, joints, labels, cost,
-                         {**obs.timing_ms, "calibrate": (time.perf_counter() - start) * 1e3}))
+            runs.append(_SampleRun(obs, parts, joints, labels, cost,
+                                   {**obs.timing_ms, "calibrate": (time.perf_counter() - start) * 1e3}))
         return runs
 
-    def _prediction(self, points: np.ndarray, run: tuple) -> Prediction:
+    def _prediction(self, points: np.ndarray, run: "_SampleRun") -> Prediction:
         """The prediction of one of :meth:`_sample_runs`, every point given its nearest sampled
         point's label; timing_ms: the run's stages, "segment" and their "total"."""
         from ..data.normalise import propagate_labels
 
-        obs, parts, joints, labels_sample, _, timing = run
         start = time.perf_counter()
-        labels = propagate_labels(obs.sample, labels_sample, np.asarray(points, dtype=np.float64), obs.rows)
-        timing = {**timing, "segment": (time.perf_counter() - start) * 1e3}
+        labels = propagate_labels(run.obs.sample, run.labels, np.asarray(points, dtype=np.float64), run.obs.rows)
+        timing = {**run.timing_ms, "segment": (time.perf_counter() - start) * 1e3}
         timing["total"] = sum(timing.values())
-        return Prediction(self.category, self.name, parts, joints, labels, timing)
+        return Prediction(self.category, self.name, run.parts, run.joints, labels, timing)
 
     # ------------------------------------------------------------ save/load
     def save(self, path: str) -> None:

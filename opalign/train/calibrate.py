@@ -97,7 +97,7 @@ from .modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fi
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
                        posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches)
 from .boxframe import face_frames, surface_normals
-from .consensus import CONSENSUS_RULES
+from .consensus import checked_rule
 from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
 from .states import StateCorrection, fit_lines
 from .views import TEMPLATE_WEIGHTS, ViewPrior, block_of, nearest_view_deg, views_from_list
@@ -405,10 +405,10 @@ class NetCalibration:
             if v is not None and len(v) != 2:
                 raise BadInputError(f"not a calibration of the opalign method ({key}_cross_validated holds two "
                                     "figures)")
-        consensus = obj.get("consensus", "one")
-        if consensus not in CONSENSUS_RULES:
-            raise BadInputError(f"not a calibration of the opalign method (consensus {consensus!r} is none of "
-                                f"{', '.join(CONSENSUS_RULES)})")
+        try:
+            consensus = checked_rule(obj.get("consensus", "one"))
+        except BadInputError as err:
+            raise BadInputError(f"not a calibration of the opalign method ({err.problem})") from None
         # Models calibrated before a search step existed did without it, before the stray
         # filter sampled plainly, and before the consensus read one sample.
         return cls(parts, labels, source, axes, pivots, errors, second, template, views,

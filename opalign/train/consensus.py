@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import BadInputError, ShapeError
 
-__all__ = ["CONSENSUS_RULES", "SAMPLES", "chosen_sample", "rotation_spread_deg"]
+__all__ = ["CONSENSUS_RULES", "SAMPLES", "checked_rule", "chosen_sample", "rotation_spread_deg"]
 
 #: The rules :func:`chosen_sample` knows, the first being the plain prediction.
 CONSENSUS_RULES = ("one", "medoid", "cost")
@@ -53,13 +53,19 @@ def rotation_spread_deg(rotations: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).mean(axis=2)
 
 
+def checked_rule(rule: str) -> str:
+    """``rule`` itself where it is one of :data:`CONSENSUS_RULES`; BadInputError otherwise."""
+    if rule not in CONSENSUS_RULES:
+        raise BadInputError(f"unknown consensus rule {rule!r} (known: {', '.join(CONSENSUS_RULES)})")
+    return rule
+
+
 def chosen_sample(rule: str, rotations: np.ndarray, costs: Sequence[float | None]) -> int:
     """The index of the prediction ``rule`` keeps (module docstring) among K predictions:
     rotations (K, P, 3, 3) their part rotations, costs (K,) their search's fit costs (None where
     a prediction ran no search; the cost rule then takes the medoid). Ties go to the earlier
     sample, so that one prediction, or K alike, keep the first."""
-    if rule not in CONSENSUS_RULES:
-        raise BadInputError(f"unknown consensus rule {rule!r} (known: {', '.join(CONSENSUS_RULES)})")
+    checked_rule(rule)
     R = np.asarray(rotations, dtype=np.float64)
     if len(costs) != len(R):
         raise ShapeError("costs", f"({len(R)},)", (len(costs),))
