@@ -258,6 +258,53 @@ def train(category, data, iterations, batch, seed, device, out, resume, checkpoi
 
 
 @cli.command()
+@click.option("--model", required=True, help="A category name (shipped model) or an opalign checkpoint file.")
+@click.option("--data", required=True, type=click.Path(), help="Folder of scans of the category; GT is read from "
+                                                                 "the first N that hold it.")
+@click.option("--labelled", type=int, default=20, show_default=True, metavar="N",
+              help="How many labelled scans the calibration may read.")
+@click.option("--stages", type=click.Choice(["paper", "default", "supervised"]), default="default",
+              show_default=True, help="paper: the OP-Align paper's calibration alone; default: what ships; "
+                                      "supervised: every stage fitted on the labelled scans' GT (opt-in).")
+@click.option("--out", required=True, type=click.Path(), help="The calibrated model file to write.")
+@handle_errors
+def calibrate(model, data, labelled, stages, out):
+    """Fit a trained opalign model's calibration from a few labelled scans: the only step that reads GT.
+
+    The calibration maps the network's own learned frame and part labels to the category's
+    conventions (SPEC section 1). Nothing else of the model changes.
+    """
+    import os
+
+    from opalign.errors import BadInputError
+    from opalign.eval.runner import list_scans
+    from opalign.data.io import read_scan
+    from opalign.methods.registry import load_model
+
+    if not os.path.isdir(data):
+        raise BadInputError("no such folder of scans", data)
+    if labelled < 1:
+        raise BadInputError(f"--labelled must be >= 1, got {labelled}")
+    if not os.path.isdir(os.path.dirname(os.path.abspath(out))):
+        raise BadInputError("the folder to write into does not exist", out)
+    method = load_model("opalign", model)
+    scans = []
+    for path in list_scans(data):
+        scan = read_scan(path)
+        if scan.category is not None and scan.category != method.category:
+            raise BadInputError(f"is a {scan.category!r} scan, the model is for {method.category!r}", path)
+        if scan.gt is not None:
+            scans.append(scan)
+        if len(scans) == labelled:
+            break
+    command = "opalign calibrate " + " ".join(sys.argv[2:])
+    calibrated = method.recalibrated(scans, labelled, stages, command=command)
+    calibrated.save(out)
+    click.echo(f"wrote {out}: calibrated ({stages}) on {calibrated.record['calibration']['labelled_scans']} "
+               f"labelled scans", err=True)
+
+
+@cli.command()
 @handle_errors
 def models():
     """List the shipped pretrained models and the registered methods."""

@@ -93,6 +93,44 @@ class OPAlignMethod(Method):
                            result.config.num_points, PREDICT_SEED)
         return method
 
+    def recalibrated(self, scans: Sequence[Scan], labelled: int = 20, stages: str = "default",
+                     command: str | None = None) -> "OPAlignMethod":
+        """A copy of this fitted method with its calibration fitted again, the one door for GT.
+
+        scans: scans of the category; the first ``labelled`` of them that hold GT are read (and
+        nothing of the others). stages: :data:`opalign.train.calibrate.CALIBRATION_STAGES`.
+        The record keeps how many labelled scans the calibration read and its stages.
+        """
+        import copy
+
+        from ..train.calibrate import calibrate_stages, check_stages
+        from ..train.config import TrainConfig
+        from ..train.data import reduce_scan
+        from ..train.loop import calibration_records
+
+        self._check_fitted()
+        check_stages(stages)
+        if not isinstance(labelled, int) or isinstance(labelled, bool) or labelled < 1:
+            raise BadInputError(f"the calibration needs --labelled >= 1, got {labelled!r}")
+        config = TrainConfig(self.category, calibration_scans=len(scans) or 1)
+        records = []
+        for index, scan in enumerate(scans):
+            if scan.gt is None:
+                continue
+            records.append(reduce_scan(scan, index, config).record)
+            if len(records) == labelled:
+                break
+        if not records:
+            raise BadInputError("none of the scans holds ground truth, which the calibration reads")
+        calibration = calibrate_stages(self.net_, records, self.category, self.num_points_, stages, self.seed_)
+        method = copy.copy(self)
+        record = {k: v for k, v in self.record_.items() if not k.startswith("calibration_")}
+        record.update(calibration_records(calibration))
+        record["calibration"] = {"labelled_scans": len(records), "stages": stages,
+                                 **({"command": command} if command else {})}
+        method._set_fitted(self.net_, calibration, record, self.num_points_, self.seed_)
+        return method
+
     def _set_fitted(self, net, calibration, record: dict, num_points: int, seed: int) -> None:
         net.eval()
         self.net_ = net

@@ -62,6 +62,14 @@ class NetConfig:
     Z -> Y and Y -> Z, which both the assignment search and L_p use (the paper's 30 / 120);
     part_reverse_weight: factor of its Y -> Z direction (1 in the paper, 1/4 in the authors'
     code).
+    up_cone_deg / view_cone_deg: the sensor-cue prior of the anchor selection (None: off, as in
+    the paper). A candidate motion is admissible only where it brings the camera's up axis
+    within ``up_cone_deg`` of the network's up axis, and the direction to the camera within
+    ``view_cone_deg`` of its view axis (:mod:`opalign.data.cues`). The argmin runs over the
+    admissible candidates, so the chamfer cost chooses among a shape's symmetric turns only
+    those the camera could have seen. The two axes start at the reconstruction frame's +y and
+    +z and follow the mean image of the cues over training (``cue_momentum``, a running
+    statistic like BatchNorm's), so that the cones centre on the views training saw.
     """
 
     num_parts: int
@@ -84,6 +92,9 @@ class NetConfig:
     part_alpha_x: float = 30.0
     part_alpha_y: float = 120.0
     part_reverse_weight: float = 1.0
+    up_cone_deg: float | None = None
+    view_cone_deg: float | None = None
+    cue_momentum: float = 0.98
 
     @classmethod
     def for_category(cls, category: Category | str, **overrides) -> "NetConfig":
@@ -193,19 +204,52 @@ class PartLevelEstimate:
     assignment: np.ndarray
 
 
-def _choose_candidates(points_c: torch.Tensor, recon: torch.Tensor, candidates: AnchorPoses):
+def admissible_candidates(R_canon_cam: torch.Tensor, cues: torch.Tensor | None, axes: torch.Tensor,
+                          cones_deg: tuple[float | None, float | None]) -> torch.Tensor | None:
+    """(B, A) bool: the candidates the sensor-cue prior admits (NetConfig.up_cone_deg), or None
+    where it admits every candidate (no cues, or both cones off).
+
+    R_canon_cam (B, A, 3, 3) the candidates' rotations; cues (B, 2, 3) the camera's up and the
+    direction to the camera in the input frame (:func:`opalign.data.cues.sensor_cues`, rotated
+    with the points); axes (2, 3) unit: the cones' axes in the reconstruction frame; cones_deg:
+    the up and view cones' half-angles (None: that cone is off). A zero cue admits everything.
+    A cloud none of whose candidates is admitted keeps them all (the anchors cover SO(3), so
+    that only happens to a cue far from anything seen in training).
+    """
+    if cues is None or all(cone is None for cone in cones_deg):
+        return None
+    ok = torch.ones(R_canon_cam.shape[:2], dtype=torch.bool, device=R_canon_cam.device)
+    for row, cone in enumerate(cones_deg):
+        if cone is None:
+            continue
+        cue = cues[:, row].to(R_canon_cam.dtype)  # (B, 3)
+        images = torch.einsum("baij,bj->bai", R_canon_cam, cue)  # (B, A, 3)
+        given = (cue.abs().sum(dim=-1) > 0)[:, None]
+        ok &= ~given | (images @ axes[row].to(images.dtype) >= math.cos(math.radians(cone)))
+    return ok | ~ok.any(dim=1, keepdim=True)
+
+
+def _choose_candidates(points_c: torch.Tensor, recon: torch.Tensor, candidates: AnchorPoses,
+                       admissible: torch.Tensor | None = None):
     """(costs (B, A), best (B,)) of the per-cloud candidate motions against Y (no grad).
 
     Candidates differ per cloud (their residuals do), so the kernel, which shares rotations
-    across a batch, runs once per cloud.
+    across a batch, runs once per cloud. admissible (B, A) bool or None: candidates left out
+    get an infinite cost.
     """
     costs, best = [], []
     with torch.no_grad():
         for b in range(points_c.shape[0]):
-            choice = select_anchor(
-                points_c[b:b + 1], recon[b:b + 1].detach(),
-                candidates.R_canon_cam[b].detach(), candidates.t_canon[b:b + 1].detach(),
-            )
+            R_b, t_b = candidates.R_canon_cam[b].detach(), candidates.t_canon[b:b + 1].detach()
+            keep = None if admissible is None else torch.nonzero(admissible[b]).flatten().cpu()
+            if keep is not None and keep.numel() < R_b.shape[0]:
+                choice = select_anchor(points_c[b:b + 1], recon[b:b + 1].detach(), R_b[keep], t_b[:, keep])
+                full = torch.full((1, R_b.shape[0]), math.inf, dtype=choice.costs.dtype)
+                full[:, keep] = choice.costs
+                costs.append(full)
+                best.append(keep[choice.best])
+                continue
+            choice = select_anchor(points_c[b:b + 1], recon[b:b + 1].detach(), R_b, t_b)
             costs.append(choice.costs)
             best.append(choice.best)
     return torch.cat(costs).to(points_c.device), torch.cat(best).to(points_c.device)
@@ -236,6 +280,29 @@ class OPAlignNet(nn.Module):
         self.register_buffer("assignments", sigma, persistent=False)
         self.register_buffer("slot_weights", slot_weights(sigma, config.num_parts), persistent=False)
         self.register_buffer("assignment_counts", torch.zeros(sigma.shape[0], dtype=torch.int64))
+        self.register_buffer("cue_axes", torch.tensor([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))
+
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        # A model saved before the sensor-cue prior has no cue axes: it keeps the starting ones,
+        # which its config (no cones) never reads.
+        if "cue_axes" not in state_dict:
+            state_dict = {**state_dict, "cue_axes": self.cue_axes.detach().clone()}
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)
+
+    def _prior_on(self) -> bool:
+        return self.config.up_cone_deg is not None or self.config.view_cone_deg is not None
+
+    @torch.no_grad()
+    def _follow_cues(self, R_o: torch.Tensor, cues: torch.Tensor) -> None:
+        """Move the cones' axes towards the mean image of the batch's cues (momentum)."""
+        images = torch.einsum("bij,bcj->bci", R_o.detach(), cues.to(R_o.dtype))  # (B, 2, 3)
+        for row in range(2):
+            given = images[:, row].abs().sum(dim=-1) > 0
+            if not bool(given.any()):
+                continue
+            mean = torch.nn.functional.normalize(images[given, row], dim=-1).mean(dim=0)
+            m = self.config.cue_momentum
+            self.cue_axes[row] = torch.nn.functional.normalize(m * self.cue_axes[row] + (1 - m) * mean, dim=0)
 
     @torch.no_grad()
     def init_template_(self, points: torch.Tensor) -> None:
@@ -249,8 +316,12 @@ class OPAlignNet(nn.Module):
         return int(self.assignment_counts.argmax())
 
     def forward(self, points: torch.Tensor, centre_idx: torch.Tensor | None = None,
-                assignment: int | None = None) -> OPAlignOutput:
+                assignment: int | None = None, cues: torch.Tensor | None = None) -> OPAlignOutput:
         """points (B, N, 3) float32 (normalised frame), N >= 2.
+
+        cues (B, 2, 3) or None: each cloud's sensor cues in its frame (camera up, direction to
+        the camera; :mod:`opalign.data.cues`), read by the anchor selection's prior where the
+        config has one (NetConfig.up_cone_deg).
 
         centre_idx (B, M_c) int64: the backbone's points, or None for farthest-point samples.
         assignment: an index into ``assignments`` to use for every cloud (skips the search and
@@ -265,10 +336,14 @@ class OPAlignNet(nn.Module):
         # The selection reads the backbone's centres only: spread out by farthest-point sampling
         # they rank the candidates like the whole cloud does, at a fraction of the cost.
         centres_c = torch.gather(points_c, 1, feats.centre_idx[..., None].expand(-1, -1, 3))
-        costs, best = _choose_candidates(centres_c, recon, candidates)
+        admissible = admissible_candidates(candidates.R_canon_cam, cues, self.cue_axes,
+                                           (self.config.up_cone_deg, self.config.view_cone_deg))
+        costs, best = _choose_candidates(centres_c, recon, candidates, admissible)
         rows = torch.arange(points.shape[0], device=points.device)
         R_o = candidates.R_canon_cam[rows, best]
         t_o = candidates.t_canon[rows, best]
+        if self.training and cues is not None and self._prior_on():
+            self._follow_cues(R_o, cues)
         points_obj = points_c @ R_o.transpose(-1, -2) + t_o[:, None]
         part_x, part_y = self.part_net(points_obj), self.part_net(recon)
         motions = slot_motions(part_x.pivots, part_x.directions, part_x.states,
@@ -295,8 +370,9 @@ class OPAlignNet(nn.Module):
         )
 
     @torch.no_grad()
-    def predict(self, points) -> PartLevelEstimate:
-        """One cloud: points (N, 3) in the normalised frame (array-like), N >= 2.
+    def predict(self, points, cues=None) -> PartLevelEstimate:
+        """One cloud: points (N, 3) in the normalised frame (array-like), N >= 2; cues (2, 3)
+        its sensor cues (:func:`opalign.data.cues.sensor_cues`) or None.
 
         Deterministic: eval mode (running normalisation statistics), farthest-point centres,
         the most-trained assignment (or the search before any training). The module's
@@ -310,7 +386,9 @@ class OPAlignNet(nn.Module):
         was_training = self.training
         self.eval()
         try:
-            out = self(pts[None].to(self.assignments.device), assignment=self.fixed_assignment())
+            cue = None if cues is None else torch.as_tensor(np.asarray(cues, dtype=np.float32))[None]
+            out = self(pts[None].to(self.assignments.device), assignment=self.fixed_assignment(),
+                       cues=None if cue is None else cue.to(self.assignments.device))
         finally:
             self.train(was_training)
         return _estimate(out, self.config)
@@ -346,4 +424,4 @@ def _estimate(out: OPAlignOutput, config: NetConfig) -> PartLevelEstimate:
     )
 
 
-__all__ = ["NetConfig", "OPAlignNet", "OPAlignOutput", "PartLevelEstimate"]
+__all__ = ["admissible_candidates", "NetConfig", "OPAlignNet", "OPAlignOutput", "PartLevelEstimate"]

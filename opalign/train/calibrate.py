@@ -86,6 +86,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..categories import PRISMATIC, Category, get_category
+from ..data.cues import sensor_cues
 from ..data.normalise import Normalisation, sample_indices
 from ..data.strays import sample_without_strays
 from ..errors import BadInputError
@@ -198,7 +199,7 @@ def observe(net, points: np.ndarray, num_points: int, seed: int, drop_strays: bo
     norm = Normalisation.from_points(sample)
     points_norm = norm.to_norm(sample).astype(np.float32)
     sampled = time.perf_counter()
-    estimate = net.predict(points_norm)
+    estimate = net.predict(points_norm, cues=sensor_cues(norm.center))
     done = time.perf_counter()
     return Observation(rows, sample, norm, estimate,
                        {"sample": (sampled - start) * 1e3, "network": (done - sampled) * 1e3})
@@ -1223,6 +1224,32 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     return calibration
 
 
+#: The calibration's stage sets (``opalign calibrate --stages``). "paper": the OP-Align paper's
+#: own calibration (label permutation, per-part offsets by RANSAC, each joint axis's source),
+#: which reads of the labelled scans only what fixes the network's frame to the category's.
+#: "default": what ships; today the paper's, the articulation search's label-free template
+#: not yet built. "supervised": every stage fitted on the labelled scans' ground truth (a
+#: template of their GT parts, frame classifiers on their GT rotations, state lines on their
+#: GT states, search steps chosen by their GT errors): opt-in, and reported apart.
+CALIBRATION_STAGES = ("paper", "default", "supervised")
+
+
+def check_stages(stages: str) -> str:
+    """``stages`` if it names one of :data:`CALIBRATION_STAGES`, else a BadInputError."""
+    if stages not in CALIBRATION_STAGES:
+        raise BadInputError(f"calibration stages must be one of {', '.join(CALIBRATION_STAGES)}, got {stages!r}")
+    return stages
+
+
+def calibrate_stages(net, scans: Sequence, category: str, num_points: int, stages: str, seed: int = 0,
+                     on_scan: Callable[[], None] | None = None, deadline: float | None = None) -> NetCalibration:
+    """:func:`calibrate_net` with the stage set ``stages`` (:data:`CALIBRATION_STAGES`) on the
+    labelled scans ``scans``."""
+    full = check_stages(stages) == "supervised"
+    return calibrate_net(net, scans, category, num_points, seed, on_scan=on_scan, second_mode=full, frames=full,
+                         template=full, states=full, deadline=deadline)
+
+
 def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_gt: np.ndarray, fold: np.ndarray,
                      seed: int) -> list:
     """Each training scan's :func:`_assembled_parts` under ``cal``, its template (where it has one)
@@ -1336,7 +1363,7 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
         calibration, cat, observations, scans, labels_gt, R_gt, fold, seed))
 
 
-__all__ = ["CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
+__all__ = ["CALIBRATION_STAGES", "calibrate_stages", "check_stages", "CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
            "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_ROOT_SHIFTS_GAIN_DEG", "MIN_STRETCHES_GAIN_DEG",
            "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration", "OTHER_MODE_DEG",
            "Observation", "SEARCH_STEPS", "SecondMode", "assemble",

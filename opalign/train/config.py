@@ -77,11 +77,12 @@ class TrainConfig:
     checkpoint_every: steps between training checkpoints (0: none until the end).
     time_limit_s:    wall-clock budget of the whole run (data, training, calibration); the
                      training loop stops early when it would overrun it (None: no limit).
-    calibration_scans: the calibration reads the training scans numbered below this (those
-                     with GT); by default all of the generated ones: the turn classifier and
-                     the template fit better on more (the safe's 200 test scans 27.9 -> 25.2
-                     degrees, the drawer's 9.3 -> 8.7, calibrated on 500 rather than 200), at
-                     1.7 to 5.0 s per scan on one core (:data:`DEFAULT_ITERATIONS`).
+    calibration_scans: the labelled scans the calibration reads: the training scans numbered
+                     below this that hold GT (the only GT any step reads; 20 by default).
+    calibration_stages: which stages the calibration fits on them
+                     (:data:`opalign.train.calibrate.CALIBRATION_STAGES`: "paper", "default",
+                     or the opt-in "supervised"). A config written before the field was
+                     calibrated the supervised way.
     net / loss:      overrides of :class:`opalign.nn.NetConfig` and
                      :class:`opalign.train.LossConfig` fields (plain JSON values); by default
                      the recipe's (:data:`RECIPE_NET`, :data:`RECIPE_LOSS`); ``{}`` trains with
@@ -103,7 +104,8 @@ class TrainConfig:
     outlier_spread: float = 0.1
     checkpoint_every: int = 100
     time_limit_s: float | None = 40 * 60.0
-    calibration_scans: int = 500
+    calibration_scans: int = 20
+    calibration_stages: str = "default"
     net: dict = field(default_factory=lambda: dict(RECIPE_NET))
     loss: dict = field(default_factory=lambda: dict(RECIPE_LOSS))
 
@@ -128,6 +130,9 @@ class TrainConfig:
         if not (0.0 <= self.outliers <= 1.0 and self.outlier_spread > 0):
             raise BadInputError(f"training config: need outliers in 0..1 and outlier_spread > 0, got "
                                 f"{self.outliers!r} and {self.outlier_spread!r}")
+        if self.calibration_stages not in ("paper", "default", "supervised"):
+            raise BadInputError(f"training config: calibration_stages must be paper, default or supervised, "
+                                f"got {self.calibration_stages!r}")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise BadInputError(f"training config: time_limit_s must be > 0 or None, got {self.time_limit_s}")
         # Unknown loss or network fields fail here, before minutes of data generation.
@@ -158,13 +163,14 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
         check_fields(cls, data, "training config")
-        # A config written before the stray points existed trained without them.
-        return cls(**{"outliers": 0.0, **data})
+        # A config written before the stray points existed trained without them; one written
+        # before the stage sets was calibrated with every stage.
+        return cls(**{"outliers": 0.0, "calibration_stages": "supervised", **data})
 
     def same_curve_as(self, other: "TrainConfig") -> list[str]:
         """Names of the fields that differ and change the loss curve (all but the run's length,
         checkpointing and time budget): what a resumed run must share with its checkpoint."""
-        free = {"iterations", "checkpoint_every", "time_limit_s", "calibration_scans"}
+        free = {"iterations", "checkpoint_every", "time_limit_s", "calibration_scans", "calibration_stages"}
         mine, theirs = self.to_dict(), other.to_dict()
         return sorted(k for k in mine if k not in free and mine[k] != theirs[k])
 

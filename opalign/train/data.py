@@ -24,6 +24,7 @@ from typing import Iterator, NamedTuple, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..data.cues import sensor_cues, sensor_frame
 from ..data.noise import add_stray_returns
 from ..data.normalise import MEAN_RADIUS, Normalisation, sample_indices
 from ..data.scan import Scan
@@ -53,17 +54,29 @@ class CalibrationScan:
 class TrainingSet:
     """pools (S, K, 3) float32: each training scan's object points (a seeded sample of K),
     network frame. calibration: the scans with GT, reduced to their pools, that only the
-    calibration step reads. source: where the scans came from, for the run's record."""
+    calibration step reads. source: where the scans came from, for the run's record. cues
+    (S, 2, 3) float32: each pool's sensor cues (:func:`opalign.data.cues.sensor_cues`), in the
+    pool's frame (the network frame is the scan frame centred and scaled, so unrotated)."""
 
     pools: np.ndarray
     calibration: list[CalibrationScan]
     source: str
+    cues: np.ndarray | None = None
 
 
-def reduce_scan(scan: Scan, index: int, config: TrainConfig) -> tuple[np.ndarray, CalibrationScan | None]:
-    """(pool (K, 3) float32 network frame, calibration record or None) of training scan
-    number ``index``; the scan itself can then be dropped (a rendered scan is megabytes). The
-    record is kept for scans with GT numbered below ``config.calibration_scans``.
+class ReducedScan(NamedTuple):
+    """What training keeps of one scan: pool (K, 3) float32 network frame; record, the
+    calibration's record or None; cues (2, 3) float32 the scan's sensor cues."""
+
+    pool: np.ndarray
+    record: CalibrationScan | None
+    cues: np.ndarray
+
+
+def reduce_scan(scan: Scan, index: int, config: TrainConfig) -> ReducedScan:
+    """The :class:`ReducedScan` of training scan number ``index``; the scan itself can then
+    be dropped (a rendered scan is megabytes). The record is kept for scans with GT numbered
+    below ``config.calibration_scans``.
 
     A scan of another category, or with fewer than :data:`MIN_SCAN_POINTS` points, raises
     :class:`BadInputError` naming it (a smaller one is resampled with repeats to the pool
@@ -76,24 +89,25 @@ def reduce_scan(scan: Scan, index: int, config: TrainConfig) -> tuple[np.ndarray
                             scan.path)
     rows = sample_indices(scan.num_points, config.pool_points, config.seed * 1_000_003 + index)
     points = np.asarray(scan.points[rows], dtype=np.float64)
-    pool = Normalisation.from_points(points).to_norm(points).astype(np.float32)
+    norm = Normalisation.from_points(points)
+    pool = norm.to_norm(points).astype(np.float32)
     # Only the first scans calibrate: keeping every scan's full-size GT would cost gigabytes.
     calibrates = scan.gt is not None and index < config.calibration_scans
     record = CalibrationScan(points, rows, scan.gt, scan.path, scan.extras.get("instance")) if calibrates else None
-    return pool, record
+    return ReducedScan(pool, record, sensor_cues(norm.center).astype(np.float32))
 
 
-def build_training_set(reduced: Sequence[tuple[np.ndarray, CalibrationScan | None]], config: TrainConfig,
-                       source: str) -> TrainingSet:
+def build_training_set(reduced: Sequence[ReducedScan], config: TrainConfig, source: str) -> TrainingSet:
     """The training set from :func:`reduce_scan` results in scan order; at least one of the
     first ``config.calibration_scans`` scans must have GT, for the calibration."""
     if not reduced:
         raise BadInputError(f"no training scans for {config.category!r}", source)
-    calibration = [record for _, record in reduced if record is not None][: config.calibration_scans]
+    calibration = [r.record for r in reduced if r.record is not None][: config.calibration_scans]
     if not calibration:
         raise BadInputError(f"none of the first {config.calibration_scans} training scans has ground truth, "
                             f"which the calibration step needs", source)
-    return TrainingSet(np.stack([pool for pool, _ in reduced]), calibration, source)
+    return TrainingSet(np.stack([r.pool for r in reduced]), calibration, source,
+                       np.stack([r.cues for r in reduced]))
 
 
 def generated_scans(config: TrainConfig, workers: int = 1, rank: int = 0, world: int = 1) -> Iterator[tuple[int, Scan]]:
@@ -193,13 +207,30 @@ def step_batch(pools: np.ndarray, config: TrainConfig, step: int, rank: int = 0,
     return normalise_clouds(clouds)
 
 
-def template_cloud(pools: np.ndarray, config: TrainConfig) -> np.ndarray:
-    """(num_points, 3) float32: the first training scan's cloud, from which Y_base starts."""
+def step_cues(cues: np.ndarray, config: TrainConfig, step: int, rank: int = 0, world: int = 1) -> np.ndarray:
+    """(B / world, 2, 3) float32: the sensor cues of the clouds of :func:`step_batch`, turned
+    by the same rotations. cues (S, 2, 3): the training set's."""
+    draws = step_draws(config, step, cues.shape[0], config.pool_points)
+    share = config.batch_size // world
+    mine = slice(rank * share, (rank + 1) * share)
+    return np.einsum("bcj,bij->bci", cues[draws.which[mine]].astype(np.float64), draws.R[mine]).astype(np.float32)
+
+
+def template_cloud(pools: np.ndarray, config: TrainConfig, cues: np.ndarray | None = None) -> np.ndarray:
+    """(num_points, 3) float32: the first training scan's cloud, from which Y_base starts.
+
+    With ``cues`` (the first scan's, (2, 3)) the cloud is turned into its sensor frame
+    (:func:`opalign.data.cues.sensor_frame`: the camera's up along +y, the camera towards +z),
+    the frame the sensor-cue prior of the anchor selection admits (NetConfig.up_cone_deg).
+    """
     rows = sample_indices(pools.shape[1], config.num_points, config.seed)  # ascending
-    return normalise_clouds(pools[:1, rows])[0]
+    cloud = normalise_clouds(pools[:1, rows])[0]
+    if cues is None:
+        return cloud
+    return (cloud.astype(np.float64) @ sensor_frame(cues).T).astype(np.float32)
 
 
 __all__ = ["CalibrationScan", "TrainingSet", "build_training_set", "count_folder_scans", "data_source",
-           "folder_scans", "generated_scans", "normalise_clouds", "reduce_scan", "StepDraws", "step_batch",
-           "step_draws",
+           "folder_scans", "generated_scans", "normalise_clouds", "reduce_scan", "ReducedScan", "StepDraws",
+           "step_batch", "step_cues", "step_draws",
            "template_cloud"]

@@ -46,8 +46,10 @@ from .data import (
     generated_scans,
     reduce_scan,
     step_batch,
+    step_cues,
     template_cloud,
 )
+from .agreement import frame_agreement
 from .template import CROSS_VALIDATED
 
 Progress = Callable[[str, int, int, dict], None]
@@ -223,7 +225,7 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
     import torch.distributed as dist
 
     from ..nn import NetConfig, OPAlignNet
-    from .calibrate import calibrate_net
+    from .calibrate import calibrate_stages
     from .checkpoint import save_checkpoint
     from .losses import LossConfig, total_loss
 
@@ -239,7 +241,9 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
     if resume:
         step, history, elapsed_before = _resume(checkpoint, config, net, optimizer)
     else:
-        net.init_template_(torch.from_numpy(template_cloud(data.pools, config)))
+        prior = net.config.up_cone_deg is not None or net.config.view_cone_deg is not None
+        first_cues = data.cues[0] if prior and data.cues is not None else None
+        net.init_template_(torch.from_numpy(template_cloud(data.pools, config, first_cues)))
     net.to(dev)
     _optimizer_to(optimizer, dev)
     net.train()
@@ -267,7 +271,10 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
         for group in optimizer.param_groups:
             group["lr"] = lr
         x = torch.from_numpy(step_batch(data.pools, config, step, rank, world)).to(dev)
-        loss, terms = total_loss(model(x), loss_config)
+        cues = None if data.cues is None else torch.from_numpy(step_cues(data.cues, config, step, rank, world)).to(dev)
+        out = model(x, cues=cues)
+        loss, terms = total_loss(out, loss_config)
+        terms.update(frame_agreement(out.R_canon_cam.detach().cpu().numpy(), None if cues is None else cues.cpu().numpy()))
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -305,8 +312,8 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
         # The budget's end, less the model's writing: the calibration leaves out the part
         # template's builds that would run past it.
         deadline = None if config.time_limit_s is None else start + config.time_limit_s - _CALIBRATION_S_FIXED
-        calibration = calibrate_net(net, data.calibration, config.category, config.num_points, PREDICT_SEED,
-                                    on_scan=tick, deadline=deadline)
+        calibration = calibrate_stages(net, data.calibration, config.category, config.num_points,
+                                       config.calibration_stages, PREDICT_SEED, on_scan=tick, deadline=deadline)
         calibrate_s = time.monotonic() - t0
     # The other ranks do not wait for rank 0's calibration at a barrier: it may outlast the process
     # group's timeout (gloo's 30 minutes, NCCL's 10; the eyeglasses' took 39 minutes on one core).
