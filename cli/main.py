@@ -190,6 +190,11 @@ def _config_fields(text: str) -> dict:
 @click.option("--resume", is_flag=True, help="Continue from the training state <out>.train of an earlier run.")
 @click.option("--checkpoint-every", type=int, help="Steps between training-state checkpoints (default 100).")
 @click.option("--time-limit", type=float, help="Minutes the whole run may take (default 40; 0: no limit).")
+@click.option("--labelled", type=int, metavar="N",
+              help="Labelled scans the final calibration reads (default 20; 0: none, the model keeps its own "
+                   "learned frame and names its parts part0, part1...). Scans without GT are never read for it.")
+@click.option("--stages", type=click.Choice(["paper", "default", "supervised"]),
+              help="The calibration's stages (see `opalign calibrate`) [default: default].")
 @click.option("--workers", type=int, default=2, show_default=True, help="Processes generating the data.")
 @click.option("--threads", type=int, help="Torch CPU threads per process (default: torch's).")
 @click.option("--config", "config_json", metavar="JSON|FILE",
@@ -198,11 +203,13 @@ def _config_fields(text: str) -> dict:
                    "merged into the default recipe's; the options above win over it.")
 @handle_errors
 def train(category, data, iterations, batch, seed, device, out, resume, checkpoint_every, time_limit,
-          workers, threads, config_json):
+          labelled, stages, workers, threads, config_json):
     """Train the OP-Align method on one category, self-supervised, and calibrate it.
 
-    Ground truth of the training scans is read only by the final calibration step. Run under
-    `torchrun --nproc_per_node N` to train in N processes (gloo on CPU, NCCL on CUDA).
+    Training reads points only: the scans of --data may hold no GT (plain .ply or .npy files).
+    Only the final calibration reads GT, of at most --labelled scans; without any, the model
+    predicts in its own learned frame. Run under `torchrun --nproc_per_node N` to train in N
+    processes (gloo on CPU, NCCL on CUDA).
     """
     import os
 
@@ -212,7 +219,8 @@ def train(category, data, iterations, batch, seed, device, out, resume, checkpoi
 
     changes = _config_fields(config_json) if config_json is not None else {}
     changes["seed"] = seed
-    for key, value in (("iterations", iterations), ("batch_size", batch), ("checkpoint_every", checkpoint_every)):
+    for key, value in (("iterations", iterations), ("batch_size", batch), ("checkpoint_every", checkpoint_every),
+                       ("calibration_scans", labelled), ("calibration_stages", stages)):
         if value is not None:
             changes[key] = value
     if time_limit is not None:

@@ -16,6 +16,13 @@ REVOLUTE = "revolute"
 PRISMATIC = "prismatic"
 JOINT_TYPES = (REVOLUTE, PRISMATIC)
 
+#: How a category is usually captured, which decides what the sensor cues tell
+#: (:mod:`opalign.data.cues`). "upright": standing on its base, seen by a roughly level camera
+#: from its front side. "from above": lying flat, seen from above at any heading.
+UPRIGHT = "upright"
+FROM_ABOVE = "from above"
+VIEWINGS = (UPRIGHT, FROM_ABOVE)
+
 
 @dataclass(frozen=True)
 class JointSpec:
@@ -34,11 +41,13 @@ class JointSpec:
 
 @dataclass(frozen=True)
 class Category:
-    """A category: its name, part names (label order) and joints."""
+    """A category: its name, part names (label order), joints, and how it is usually seen
+    (:data:`VIEWINGS`)."""
 
     name: str
     parts: tuple[str, ...]
     joints: tuple[JointSpec, ...]
+    viewed: str = UPRIGHT
 
     @property
     def num_parts(self) -> int:
@@ -61,7 +70,7 @@ CATEGORIES: dict[str, Category] = {
         Category("laptop", ("base", "lid"), (JointSpec(0, 1, REVOLUTE, _X, (0.35, 2.4)),)),
         Category("suitcase", ("body", "lid"), (JointSpec(0, 1, REVOLUTE, _X, (0.2, 1.9)),)),
         Category("drawer", ("cabinet", "drawer"), (JointSpec(0, 1, PRISMATIC, _Z, (0.0, 0.8)),)),
-        Category("scissors", ("blade A", "blade B"), (JointSpec(0, 1, REVOLUTE, _Z, (0.05, 1.2)),)),
+        Category("scissors", ("blade A", "blade B"), (JointSpec(0, 1, REVOLUTE, _Z, (0.05, 1.2)),), FROM_ABOVE),
         Category(
             "basket",
             ("body", "handle A", "handle B"),

@@ -312,6 +312,8 @@ class NetCalibration:
         rule of :data:`opalign.train.consensus.CONSENSUS_RULES` chosen on a validation split
         (scripts/train_models.py --consensus); "one" (the first sample alone) for a model
         calibrated before it, or where no rule gained.
+    labelled_scans: how many labelled scans the calibration read (0: none; see
+        :func:`learned_frame`).
     """
 
     parts: Calibration
@@ -334,6 +336,13 @@ class NetCalibration:
     stretches: bool = False
     stretches_cross_validated: list | None = None
     consensus: str = "one"
+    labelled_scans: int | None = None
+
+    @property
+    def learned_frame(self) -> bool:
+        """Whether predict reports the network's own learned frame and part labels (no labelled
+        scan was read), with parts named ``part0``, ``part1``..."""
+        return self.labelled_scans == 0
 
     def to_dict(self) -> dict:
         return {
@@ -351,6 +360,7 @@ class NetCalibration:
             "state_correction": None if self.state_correction is None else self.state_correction.to_dict(),
             "drop_strays": bool(self.drop_strays),
             "consensus": str(self.consensus),
+            "labelled_scans": self.labelled_scans,
             **{step: bool(getattr(self, step)) for step in SEARCH_STEPS},
             **{f"{step}_cross_validated": getattr(self, f"{step}_cross_validated") for step in SEARCH_STEPS},
         }
@@ -416,7 +426,26 @@ class NetCalibration:
                    bool(obj.get("box_frame", False)), figures, states,
                    drop_strays=bool(obj.get("drop_strays", False)),
                    **{step: bool(obj.get(step, False)) for step in SEARCH_STEPS},
-                   **{f"{step}_cross_validated": v for step, v in steps.items()}, consensus=consensus)
+                   **{f"{step}_cross_validated": v for step, v in steps.items()}, consensus=consensus,
+                   labelled_scans=_labelled_count(obj.get("labelled_scans")))
+
+
+def _labelled_count(value) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise BadInputError(f"not a calibration of the opalign method (labelled_scans {value!r})")
+    return value
+
+
+def learned_frame(category: Category) -> NetCalibration:
+    """The calibration of a network trained without any labelled scan: every part's pose is
+    the network's own (its reconstruction frame, identity offsets, normalised units), its
+    labels are the network's, and each joint's axis is the network's joint between them."""
+    P, J = category.num_parts, category.num_joints
+    parts = Calibration(np.tile(np.eye(3), (P, 1, 1)), np.zeros((P, 3)), np.ones(P), 0)
+    return NetCalibration(parts, np.arange(P, dtype=np.int64), np.arange(J, dtype=np.int64), np.zeros((J, 3)),
+                          np.zeros((J, 3)), np.full(J, np.nan), drop_strays=False, labelled_scans=0)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -598,7 +627,8 @@ def assemble(cal: NetCalibration, category: Category, obs: Observation
     joints = _assembled_joints(assembled, category, obs)
     if cal.state_correction is not None and cal.state_correction.used:
         R, t, joints = cal.state_correction.corrected(category, R, t, joints)
-    parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(category.parts)]
+    names = [f"part{p}" for p in range(category.num_parts)] if cal.learned_frame else category.parts
+    parts = [PartPose(p, name, R[p], t[p]) for p, name in enumerate(names)]
     return parts, joints, labels, None if found is None else found.cost
 
 
@@ -1226,12 +1256,17 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
 
 #: The calibration's stage sets (``opalign calibrate --stages``). "paper": the OP-Align paper's
 #: own calibration (label permutation, per-part offsets by RANSAC, each joint axis's source),
-#: which reads of the labelled scans only what fixes the network's frame to the category's.
-#: "default": what ships; today the paper's, the articulation search's label-free template
-#: not yet built. "supervised": every stage fitted on the labelled scans' ground truth (a
-#: template of their GT parts, frame classifiers on their GT rotations, state lines on their
-#: GT states, search steps chosen by their GT errors): opt-in, and reported apart.
+#: which reads of the labelled scans only what fixes the network's frame to the category's;
+#: predict reads one plain sample. "default": what ships: the paper's calibration, and two
+#: label-free predict steps, the stray filter (:mod:`opalign.data.strays`) and the consensus
+#: over samples (:data:`DEFAULT_CONSENSUS`). "supervised": every stage fitted on the labelled
+#: scans' ground truth (a template of their GT parts, frame classifiers on their GT rotations,
+#: state lines on their GT states, search steps chosen by their GT errors): opt-in, and
+#: reported apart.
 CALIBRATION_STAGES = ("paper", "default", "supervised")
+
+#: The consensus rule of the default stages, chosen on the validation split (docs/results.md).
+DEFAULT_CONSENSUS = "medoid"
 
 
 def check_stages(stages: str) -> str:
@@ -1244,10 +1279,14 @@ def check_stages(stages: str) -> str:
 def calibrate_stages(net, scans: Sequence, category: str, num_points: int, stages: str, seed: int = 0,
                      on_scan: Callable[[], None] | None = None, deadline: float | None = None) -> NetCalibration:
     """:func:`calibrate_net` with the stage set ``stages`` (:data:`CALIBRATION_STAGES`) on the
-    labelled scans ``scans``."""
+    labelled scans ``scans``; without any, the network's :func:`learned_frame`."""
     full = check_stages(stages) == "supervised"
-    return calibrate_net(net, scans, category, num_points, seed, on_scan=on_scan, second_mode=full, frames=full,
-                         template=full, states=full, deadline=deadline)
+    if not scans:
+        return learned_frame(get_category(category))
+    calibration = calibrate_net(net, scans, category, num_points, seed, on_scan=on_scan, second_mode=full,
+                                frames=full, template=full, states=full, deadline=deadline)
+    steps = {"paper": {"drop_strays": False}, "default": {"consensus": DEFAULT_CONSENSUS}}.get(stages, {})
+    return dataclasses.replace(calibration, labelled_scans=len(scans), **steps)
 
 
 def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_gt: np.ndarray, fold: np.ndarray,
@@ -1363,7 +1402,7 @@ def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: 
         calibration, cat, observations, scans, labels_gt, R_gt, fold, seed))
 
 
-__all__ = ["CALIBRATION_STAGES", "calibrate_stages", "check_stages", "CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
+__all__ = ["CALIBRATION_STAGES", "calibrate_stages", "check_stages", "learned_frame", "CLASSIFIERS", "FROM_PARTS", "LABEL_BIASES", "SEARCH_BIASES", "STATE_PRIORS", "MIN_SECOND_MODE_GAIN_DEG",
            "MIN_FRAME_GAIN_DEG", "MIN_ROOT_FACES_GAIN_DEG", "MIN_ROOT_SHIFTS_GAIN_DEG", "MIN_STRETCHES_GAIN_DEG",
            "MIN_STATE_CORRECTION_GAIN_DEG", "MIN_STATE_CORRECTION_GAIN_M", "NetCalibration", "OTHER_MODE_DEG",
            "Observation", "SEARCH_STEPS", "SecondMode", "assemble",

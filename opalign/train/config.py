@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from ..categories import get_category
+from ..categories import FROM_ABOVE, UPRIGHT, get_category
 from ..errors import BadInputError, check_fields
 from ..nn import NetConfig
 from .losses import LossConfig
@@ -42,6 +42,25 @@ DEFAULT_ITERATIONS = 4000
 #: defaults.
 RECIPE_LOSS = {"w_regS": 30.0}
 RECIPE_NET = {"part_centre_logits": True, "recon_stretch": 0.2}
+
+#: The sensor-cue prior of the anchor selection (NetConfig.up_cone_deg, view_cone_deg) by how a
+#: category is seen (:data:`opalign.categories.VIEWINGS`). Upright objects: a camera pitched down
+#: by up to 60 degrees and rolled by a few keeps its up axis within about 61 degrees of the
+#: network's up axis (the cone admits 60 around the mean image, which sits about halfway); a camera
+#: on the front side sees the object from within 83 degrees of the front (the cone: 90). This
+#: rules out a box turned upside down, on its side, or back to front. Objects lying flat and seen
+#: from above at any heading: the camera's up axis says nothing, and the direction to the camera
+#: stays within 55 degrees of the object's up (the cone: 60), which rules out the object
+#: turned over. Measured on the validation split (docs/results.md): the laptop's mean part
+#: rotation under the paper's calibration, 118.8 degrees without the prior, 19.8 with it.
+CUE_CONES = {UPRIGHT: {"up_cone_deg": 60.0, "view_cone_deg": 90.0},
+             FROM_ABOVE: {"up_cone_deg": None, "view_cone_deg": 60.0}}
+
+
+def recipe_net(category: str) -> dict:
+    """The default recipe's network overrides for ``category``: :data:`RECIPE_NET` and the
+    category's :data:`CUE_CONES`."""
+    return {**RECIPE_NET, **CUE_CONES[get_category(category).viewed]}
 
 
 @dataclass(frozen=True)
@@ -78,14 +97,15 @@ class TrainConfig:
     time_limit_s:    wall-clock budget of the whole run (data, training, calibration); the
                      training loop stops early when it would overrun it (None: no limit).
     calibration_scans: the labelled scans the calibration reads: the training scans numbered
-                     below this that hold GT (the only GT any step reads; 20 by default).
+                     below this that hold GT (the only GT any step reads; 20 by default; 0:
+                     none, and the model predicts in its own learned frame).
     calibration_stages: which stages the calibration fits on them
                      (:data:`opalign.train.calibrate.CALIBRATION_STAGES`: "paper", "default",
                      or the opt-in "supervised"). A config written before the field was
                      calibrated the supervised way.
     net / loss:      overrides of :class:`opalign.nn.NetConfig` and
                      :class:`opalign.train.LossConfig` fields (plain JSON values); by default
-                     the recipe's (:data:`RECIPE_NET`, :data:`RECIPE_LOSS`); ``{}`` trains with
+                     the recipe's (:func:`recipe_net`, :data:`RECIPE_LOSS`); ``{}`` trains with
                      the paper's values throughout.
     """
 
@@ -106,17 +126,23 @@ class TrainConfig:
     time_limit_s: float | None = 40 * 60.0
     calibration_scans: int = 20
     calibration_stages: str = "default"
-    net: dict = field(default_factory=lambda: dict(RECIPE_NET))
+    net: dict | None = None
     loss: dict = field(default_factory=lambda: dict(RECIPE_LOSS))
 
     def __post_init__(self):
         get_category(self.category)
+        if self.net is None:
+            object.__setattr__(self, "net", recipe_net(self.category))
         positive = ("iterations", "batch_size", "num_points", "lr_halve_every", "num_scans",
-                    "num_instances", "pool_points", "calibration_scans")
+                    "num_instances", "pool_points")
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise BadInputError(f"training config: {name} must be an integer >= 1, got {value!r}")
+        if not isinstance(self.calibration_scans, int) or isinstance(self.calibration_scans, bool) \
+                or self.calibration_scans < 0:
+            raise BadInputError(f"training config: calibration_scans must be an integer >= 0, "
+                                f"got {self.calibration_scans!r}")
         if self.num_points > self.pool_points:
             raise BadInputError(
                 f"training config: num_points ({self.num_points}) exceeds pool_points ({self.pool_points})"
@@ -175,4 +201,4 @@ class TrainConfig:
         return sorted(k for k in mine if k not in free and mine[k] != theirs[k])
 
 
-__all__ = ["DEFAULT_ITERATIONS", "RECIPE_LOSS", "RECIPE_NET", "TrainConfig"]
+__all__ = ["CUE_CONES", "DEFAULT_ITERATIONS", "RECIPE_LOSS", "RECIPE_NET", "TrainConfig", "recipe_net"]

@@ -98,14 +98,11 @@ def reduce_scan(scan: Scan, index: int, config: TrainConfig) -> ReducedScan:
 
 
 def build_training_set(reduced: Sequence[ReducedScan], config: TrainConfig, source: str) -> TrainingSet:
-    """The training set from :func:`reduce_scan` results in scan order; at least one of the
-    first ``config.calibration_scans`` scans must have GT, for the calibration."""
+    """The training set from :func:`reduce_scan` results in scan order. Scans need no GT: the
+    calibration reads that of the first ``config.calibration_scans`` that hold it, if any."""
     if not reduced:
         raise BadInputError(f"no training scans for {config.category!r}", source)
     calibration = [r.record for r in reduced if r.record is not None][: config.calibration_scans]
-    if not calibration:
-        raise BadInputError(f"none of the first {config.calibration_scans} training scans has ground truth, "
-                            f"which the calibration step needs", source)
     return TrainingSet(np.stack([r.pool for r in reduced]), calibration, source,
                        np.stack([r.cues for r in reduced]))
 

@@ -31,6 +31,8 @@ from __future__ import annotations
 import os
 import time
 import warnings
+
+import numpy as np
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -374,9 +376,22 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
         "config": result.config.to_dict(),
         "calibration_direction_error_deg": (
             None if result.calibration is None
-            else [float(v) for v in result.calibration.direction_error_deg]),
+            else [float(v) if v == v else None for v in result.calibration.direction_error_deg]),
+        "calibration": None if result.calibration is None else {
+            "labelled_scans": result.calibration.labelled_scans, "stages": result.config.calibration_stages},
+        "frame_agreement": _final_agreement(result.history),
         **calibration_records(result.calibration),
     }
+
+
+def _final_agreement(history: list[dict], window: int = 100) -> dict | None:
+    """The mean frame agreement (:mod:`opalign.train.agreement`) over the last ``window`` steps,
+    or None where training read no cues."""
+    last = [h for h in history[-window:] if "agree_up" in h or "agree_view" in h]
+    if not last:
+        return None
+    keys = sorted({k for h in last for k in h if k.startswith("agree_")})
+    return {k: round(float(np.mean([h[k] for h in last if k in h])), 3) for k in keys} | {"steps": len(last)}
 
 
 def calibration_records(calibration) -> dict:

@@ -9,7 +9,7 @@ import torch
 
 from opalign.errors import BadInputError
 from opalign.train import calibrate as calibrate_module
-from opalign.train.config import RECIPE_LOSS, RECIPE_NET, TrainConfig
+from opalign.train.config import RECIPE_LOSS, TrainConfig, recipe_net
 from opalign.train.data import build_training_set, reduce_scan, step_batch, step_draws
 from opalign.train.loop import train, train_on_set
 
@@ -183,13 +183,26 @@ def test_ground_truth_is_read_only_by_the_calibration(laptop_train, monkeypatch)
     assert result.calibration.net_labels.shape == (2,)
 
 
-def test_training_set_needs_a_scan_with_ground_truth(laptop_train):
+def test_scans_without_ground_truth_train_a_model_of_the_learned_frame(laptop_train):
+    """No GT at all: the model keeps the network's own frame and labels, names its parts part0,
+    part1, and its record says no labelled scan was read; a scan of another category fails."""
     import dataclasses
 
+    from opalign.methods.opalign import OPAlignMethod
+
     config = tiny()
-    bare = [reduce_scan(dataclasses.replace(s, gt=None), i, config) for i, s in enumerate(laptop_train[:2])]
-    with pytest.raises(BadInputError, match="ground truth"):
-        build_training_set(bare, config, "bare")
+    bare = [reduce_scan(dataclasses.replace(s, gt=None), i, config) for i, s in enumerate(laptop_train[:3])]
+    result = train_on_set(config, build_training_set(bare, config, "bare"))
+    assert result.calibration.learned_frame and result.calibration.labelled_scans == 0
+    method = OPAlignMethod.from_training(result)
+    assert method.record["calibration"] == {"labelled_scans": 0, "stages": "default"}
+    scan = laptop_train[0]
+    pred = method.predict(scan.points)
+    assert [p.name for p in pred.parts] == ["part0", "part1"]
+    obs = method._sample_runs(scan.points, 1)[0].obs
+    R_part, t_part = obs.norm.pose_from_norm(obs.estimate.R_cam_part, obs.estimate.t_cam_part)
+    np.testing.assert_allclose(np.stack([p.rotation for p in pred.parts]), R_part, atol=1e-9)
+    np.testing.assert_allclose(np.stack([p.translation for p in pred.parts]), t_part, atol=1e-9)
     other = dataclasses.replace(laptop_train[0], category="oven", path="x.npz")
     with pytest.raises(BadInputError, match="x.npz"):
         reduce_scan(other, 0, config)
@@ -257,7 +270,7 @@ def test_the_train_command_under_torchrun_writes_a_model_and_resumes(laptop_test
     assert first.record["steps"] == 2 and first.record["processes"] == 2
     saved = first.record["config"]
     # --config's loss and net fields join the default recipe's; the options win over the rest.
-    assert saved["loss"] == {**RECIPE_LOSS, "off": ["regJ"]} and saved["net"] == {**RECIPE_NET, "part_hidden": 16}
+    assert saved["loss"] == {**RECIPE_LOSS, "off": ["regJ"]} and saved["net"] == {**recipe_net(saved["category"]), "part_hidden": 16}
     assert saved["num_points"] == 512 and saved["batch_size"] == 2
     assert first.net_.config.part_centre_logits is True and first.net_.config.part_hidden == 16
     assert (tmp_path / "laptop.pt.train").exists()
