@@ -7,7 +7,7 @@ everywhere a user sees them; a part pose maps canonical rest-frame points to the
 
 import os
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 # Numba's kernels and torch share one OpenMP runtime, whose default spin-waiting makes parallel
 # kernels 10-60x slower as soon as another busy process shares the cores (measured on 2 cores:

@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/diagnose_training.py --category suitcase --steps 600 [--every 100]
         [--scans 240] [--instances 24] [--batch 12] [--loss '{"w_regS": 100}'] [--net '{}']
-        [--out docs/diagnostics/suitcase.md]
+        [--out docs/dev/diagnostics/suitcase.md]
 
 A developer's tool, not part of training: training never reads GT, this script does, on the
 first 24 training scans (the calibration records), to say which stage of the method works.

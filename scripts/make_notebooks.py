@@ -345,9 +345,10 @@ TRAINING = [
     The `opalign` method learns a category **without pose or shape labels**: the network sees
     only points, and learns by aligning each scan, object and parts, with a reconstruction of
     the category it builds as it goes (OP-Align, sec. 3). It therefore finds a frame and part
-    labels of its own. One calibration step then reads the training scans' ground truth, once,
-    to tell which of its parts is which category part and how its frame sits in the category's
-    canonical frame (as the paper's evaluation does): that is the only use of labels.
+    labels of its own. One calibration step then reads the ground truth of a few labelled scans
+    (20 by default) to tell which of its parts is which category part and how its frame sits in
+    the category's canonical frame (as the paper's evaluation does): that is the only use of
+    labels. A folder of scans without any GT trains too; the model then keeps its own frame.
 
     This notebook goes through the whole cycle (generate, train, calibrate, evaluate) on a toy
     budget, a dozen scans and a few dozen steps on a small network, so that it runs in about a
@@ -427,31 +428,23 @@ TRAINING = [
     md("""
     ## 3. What the calibration fixed
 
-    The calibration ran the trained network on the training scans and compared its output with
-    their ground truth: which network part is which category part (the best-IoU match, most
-    frequent over the scans), each part's offset from the canonical frame to the network's own
-    (RANSAC over the scans: the inlier share says how consistent the network's frame is across
-    instances), and where each joint axis comes from (the network's joint head, or the
-    calibrated parent part carrying the category's mean axis: whichever was closer on the
-    training scans). Where the network reads many scans the other way round (a laptop turned
-    half round, base and lid swapped), it also learns that second frame mode and a classifier
-    that tells it; with a dozen training scans there are too few for one. Last, it pools the
-    training scans' parts at rest into a part template and tries, cross-validated by object
-    instance, the object frame's corrections (snapping it onto the faces it sees, turning it by
-    the training views, choosing among the plausible turns by the template's fit or by a turn
-    classifier that reads what the points show) and the articulation search: `predict` takes the
-    corrections, the search's moving-part poses, its refinement of the root pose and the labels
-    of the template posed where the parts are output (with the margins that served the training
-    scans best) only where each helped. The template itself is built eight ways (in metres or in
-    each scan's normalisation scale, keeping the cells that 5 to 35 % of the training scans put
-    points of a part in), everything above fitted for each, and the best kept. `predict`
-    applies exactly this.
+    Training read no labels. The calibration then read the ground truth of the first 20
+    training scans (here all 12), and nothing else. It fixed three things, as the paper does:
+
+    - which network part is which category part (the best-IoU match, most frequent);
+    - each part's offset from the canonical frame to the network's own (RANSAC over the scans;
+      the inlier share says how consistent the network's frame is);
+    - where each joint axis comes from (the network's joint head, or the calibrated parent part).
+
+    The frame agreement is the label-free signal training printed: how well the clouds agree on
+    where the camera was, in the network's frame (1: one frame for every instance).
     """),
     code("""
     from opalign.categories import get_category
 
     spec = get_category(CATEGORY)
     calibration = result.calibration
+    print(f"labelled scans read: {calibration.labelled_scans}")
     for p, name in enumerate(spec.parts):
         print(f"category part {p} ({name}) is network part {calibration.net_labels[p]}; "
               f"RANSAC inliers {calibration.parts.inlier_fraction[p]:.0%} of {calibration.parts.num_instances} scans")
@@ -459,29 +452,9 @@ TRAINING = [
         source = "the network's joint head" if calibration.joint_source[j] >= 0 else "the calibrated parent part"
         print(f"joint {joint.parent}->{joint.child}: axis from {source}, "
               f"median training direction error {calibration.direction_error_deg[j]:.1f} deg")
-    second = calibration.second
-    print("second frame mode:", "none" if second is None else
-          f"{second.share:.0%} of the scans, rotation error {second.error_first_deg:.0f} -> "
-          f"{second.error_chosen_deg:.0f} deg")
-    frames = calibration.frames_cross_validated
-    if frames is not None:
-        prior = calibration.view_prior
-        print(f"object frame: snapped onto faces {calibration.box_frame}, turned by the views "
-              f"{prior is not None}, by the turn classifier {prior is not None and prior.classifier is not None}; "
-              f"cross-validated rotation error {frames['network']:.0f} deg as the network has it, "
-              f"{min(frames.values()):.0f} at best")
-    template = calibration.template
-    if template is None:
-        print("part template: none (too few object instances to cross-validate on)")
-    else:
-        iou, rotation = template.cross_validated["iou"], template.cross_validated["rotation_deg"]
-        print(f"articulation search: IoU {iou[0]:.0%} -> {iou[1]:.0%}, rotation {rotation[0]:.0f} -> "
-              f"{rotation[1]:.0f} deg ({rotation[2]:.0f} with the root refined; cross-validated)")
-        print(f"predict takes the template's labels: {template.use_labels} (margin {template.label_bias:g} tau^2), "
-              f"its poses: {template.use_poses} (search margin {template.search_bias:g}), "
-              f"its root refinement: {template.use_root}")
-        print(f"template built in {template.units} units, of the cells at least {template.cell_share:.0%} "
-              f"of the training scans share")
+    last = result.history[-10:]
+    print("frame agreement, last 10 steps: "
+          f"up {np.mean([h['agree_up'] for h in last]):.2f}, view {np.mean([h['agree_view'] for h in last]):.2f}")
     """),
     md("""
     ## 4. Evaluate on the test split

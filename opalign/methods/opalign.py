@@ -208,7 +208,8 @@ class OPAlignMethod(Method):
             # One cloud is too small work for two threads (opalign.runtime), for the network and
             # for the articulation search's kernels alike; a CUDA network is unaffected.
             with single_threaded():
-                obs = observe(self.net_, points, self.num_points_, seed, self.calibration_.drop_strays)
+                obs = observe(self.net_, points, self.num_points_, seed, self.calibration_.drop_strays,
+                              self.calibration_.part_icp)
                 start = time.perf_counter()
                 parts, joints, labels, cost = assemble(self.calibration_, self.category_spec, obs)
             runs.append(_SampleRun(obs, parts, joints, labels, cost,

@@ -175,7 +175,7 @@ class PartNet(nn.Module):
     part, and keeps the shape of any split (a small part still gets points far above the mean).
     In training, that bias is what the segmentation learns first whenever one slot aligns
     slightly better everywhere, and it collapses every cloud into one part
-    (docs/diagnostics/README.md); centred, the segmentation can only learn where slots differ.
+    (docs/dev/diagnostics/README.md); centred, the segmentation can only learn where slots differ.
     Off by default: the paper has no such step.
     """
 

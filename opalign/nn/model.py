@@ -184,8 +184,8 @@ class PartLevelEstimate:
     states (J,): child relative to parent, about ``directions``, MINUS the same in Y (radians
     or normalised length); calibration adds Y's own state.
     labels (N,) int64 argmax segmentation; seg (N, P) float32 probabilities.
-    recon (M, 3) float32: Y in the reconstruction frame. anchor: chosen anchor; assignment
-    (J, 2) int64: the sigma used.
+    recon (M, 3) float32: Y in the reconstruction frame; recon_labels (M,) int64 its argmax
+    segmentation. anchor: chosen anchor; assignment (J, 2) int64: the sigma used.
     """
 
     R_cam_canon: np.ndarray
@@ -202,6 +202,7 @@ class PartLevelEstimate:
     recon: np.ndarray
     anchor: int
     assignment: np.ndarray
+    recon_labels: np.ndarray | None = None
 
 
 def admissible_candidates(R_canon_cam: torch.Tensor, cues: torch.Tensor | None, axes: torch.Tensor,
@@ -421,6 +422,7 @@ def _estimate(out: OPAlignOutput, config: NetConfig) -> PartLevelEstimate:
         recon=out.recon[0].detach().cpu().numpy(),
         anchor=int(out.anchor[0]),
         assignment=sigma,
+        recon_labels=out.part_y.seg[0].argmax(dim=-1).cpu().numpy().astype(np.int64),
     )
 
 

@@ -2,7 +2,7 @@
 
 A drawer's cabinet, a safe, an oven, a washer or a suitcase is bounded by flat faces at right
 angles, each facing along an axis of the category's canonical frame. The network's frame of
-such an object is often off by tens of degrees (docs/limitations.md); its visible faces are not:
+such an object is often off by tens of degrees (docs/dev/limitations-0.1.md); its visible faces are not:
 their surface normals, estimated from each point's nearest neighbours, fix the canonical axes
 up to the box's own turns (the 24 rotations of a cube, :mod:`opalign.train.views`, tell those
 apart). :func:`align_to_faces` finds that frame from the normals alone, the predicted frame only
@@ -26,7 +26,7 @@ densest direction is the box's. The earlier way, pairing each normal with the fr
 nearest to it within 30 degrees and solving for the frame, was pulled by such a door and could
 not move a frame more than 30 degrees off: on 50 of the shipped safe's test scans, its frame was
 10.6 degrees from every turn of the true one in the median, this frame 4.3 (though 30 % of them
-stay more than 20 degrees off, docs/limitations.md). Where no face lies along or across the up
+stay more than 20 degrees off, docs/dev/limitations-0.1.md). Where no face lies along or across the up
 axis, it stays the predicted frame's, and where none lies across it, the turn about it too. The
 calibration keeps the box frame only where instance-grouped cross-validation says it lowers the
 rotation error (:mod:`opalign.train.calibrate`): a scissors' blades have no faces at right

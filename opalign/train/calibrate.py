@@ -87,6 +87,7 @@ from scipy.spatial.transform import Rotation
 
 from ..categories import PRISMATIC, Category, get_category
 from ..data.cues import sensor_cues
+from ..inference import refine_part_poses
 from ..data.normalise import Normalisation, sample_indices
 from ..data.strays import sample_without_strays
 from ..errors import BadInputError
@@ -188,10 +189,12 @@ class Observation:
         return surface_normals(self.sample)
 
 
-def observe(net, points: np.ndarray, num_points: int, seed: int, drop_strays: bool = True) -> Observation:
+def observe(net, points: np.ndarray, num_points: int, seed: int, drop_strays: bool = True,
+            part_icp: bool = False) -> Observation:
     """Sample ``num_points`` of ``points`` (N, 3) (seeded; :func:`sample_indices`, or where
     ``drop_strays`` :func:`opalign.data.strays.sample_without_strays`), normalise the sample as
-    training normalises its clouds, and run ``net.predict`` on it."""
+    training normalises its clouds, and run ``net.predict`` on it with the sample's sensor cues;
+    where ``part_icp``, refine its part poses (:func:`opalign.inference.refine_part_poses`)."""
     start = time.perf_counter()
     rows = (sample_without_strays(points, num_points, seed) if drop_strays
             else sample_indices(len(points), num_points, seed))
@@ -200,6 +203,8 @@ def observe(net, points: np.ndarray, num_points: int, seed: int, drop_strays: bo
     points_norm = norm.to_norm(sample).astype(np.float32)
     sampled = time.perf_counter()
     estimate = net.predict(points_norm, cues=sensor_cues(norm.center))
+    if part_icp:
+        estimate = refine_part_poses(estimate, points_norm)
     done = time.perf_counter()
     return Observation(rows, sample, norm, estimate,
                        {"sample": (sampled - start) * 1e3, "network": (done - sampled) * 1e3})
@@ -314,6 +319,8 @@ class NetCalibration:
         calibrated before it, or where no rule gained.
     labelled_scans: how many labelled scans the calibration read (0: none; see
         :func:`learned_frame`).
+    part_icp: whether predict refines the network's part poses against its own
+        reconstruction (:func:`opalign.inference.refine_part_poses`) before the rest.
     """
 
     parts: Calibration
@@ -337,6 +344,7 @@ class NetCalibration:
     stretches_cross_validated: list | None = None
     consensus: str = "one"
     labelled_scans: int | None = None
+    part_icp: bool = False
 
     @property
     def learned_frame(self) -> bool:
@@ -361,6 +369,7 @@ class NetCalibration:
             "drop_strays": bool(self.drop_strays),
             "consensus": str(self.consensus),
             "labelled_scans": self.labelled_scans,
+            "part_icp": bool(self.part_icp),
             **{step: bool(getattr(self, step)) for step in SEARCH_STEPS},
             **{f"{step}_cross_validated": getattr(self, f"{step}_cross_validated") for step in SEARCH_STEPS},
         }
@@ -427,7 +436,8 @@ class NetCalibration:
                    drop_strays=bool(obj.get("drop_strays", False)),
                    **{step: bool(obj.get(step, False)) for step in SEARCH_STEPS},
                    **{f"{step}_cross_validated": v for step, v in steps.items()}, consensus=consensus,
-                   labelled_scans=_labelled_count(obj.get("labelled_scans")))
+                   labelled_scans=_labelled_count(obj.get("labelled_scans")),
+                   part_icp=bool(obj.get("part_icp", False)))
 
 
 def _labelled_count(value) -> int | None:
@@ -1096,12 +1106,12 @@ def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, s
 
 
 def _observed(net, scans: Sequence, num_points: int, seed: int, on_scan: Callable[[], None] | None = None,
-              drop_strays: bool = True) -> tuple[list, list, np.ndarray]:
+              drop_strays: bool = True, part_icp: bool = False) -> tuple[list, list, np.ndarray]:
     """(each training scan's :func:`observe`, its sample's GT labels (n,), the scans' GT part
     rotations (S, P, 3, 3)); ``on_scan`` is called after each scan's prediction."""
     observations, labels_gt = [], []
     for scan in scans:
-        obs = observe(net, scan.points, num_points, seed, drop_strays)
+        obs = observe(net, scan.points, num_points, seed, drop_strays, part_icp)
         observations.append(obs)
         labels_gt.append(np.asarray(scan.gt.labels)[scan.rows[obs.rows]])
         if on_scan is not None:
@@ -1121,7 +1131,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
                   on_scan: Callable[[], None] | None = None, second_mode: bool = True,
                   frames: bool = True, template: bool = True, units_tried: Sequence[str] = UNITS,
                   cell_shares: Sequence[float] = CELL_SHARES, deadline: float | None = None,
-                  states: bool = True) -> NetCalibration:
+                  states: bool = True, drop_strays: bool = True, part_icp: bool = False) -> NetCalibration:
     """Calibrate a trained network on training scans with GT (the module docstring's steps).
 
     scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
@@ -1133,7 +1143,8 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent, and whether
     to search again (:data:`SEARCH_STEPS`: from the root's faces, from its shifts, with the
     template stretched); ``states``: fit the state correction (all four False:
-    the paper's calibration).
+    the paper's calibration). ``drop_strays`` and ``part_icp``: how predict observes a scan
+    (:func:`observe`), which the calibration observes its scans with and keeps.
     ``deadline``: the :func:`time.monotonic` time by which the template's builds must end (a
     training run's time budget): a build after the first is tried only where the longest one
     so far would end before it, and a warning says how many were left out (None: all of them).
@@ -1141,7 +1152,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     cat = get_category(category)
     if not scans:
         raise BadInputError("the calibration needs at least one training scan with ground truth")
-    observations, labels_gt, R_gt = _observed(net, scans, num_points, seed, on_scan)
+    observations, labels_gt, R_gt = _observed(net, scans, num_points, seed, on_scan, drop_strays, part_icp)
     t_gt = np.stack([o.norm.to_norm(s.gt.part_translations) for o, s in zip(observations, scans)])
     net_labels, parts = _fit_mode(observations, labels_gt, R_gt, t_gt, np.arange(len(scans)), seed)
 
@@ -1157,7 +1168,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
                       f"on a part's frame; the network's frame is not yet consistent", RuntimeWarning,
                       stacklevel=2)
     calibration = NetCalibration(parts, net_labels, np.full(J, FROM_PARTS, dtype=np.int64), axes, pivots,
-                                 np.zeros(J))
+                                 np.zeros(J), drop_strays=drop_strays, part_icp=part_icp)
     S = len(scans)
     groups, fold = _instance_folds(scans, seed)
     cross_validated = len(np.unique(fold)) > 1
@@ -1257,9 +1268,10 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
 #: The calibration's stage sets (``opalign calibrate --stages``). "paper": the OP-Align paper's
 #: own calibration (label permutation, per-part offsets by RANSAC, each joint axis's source),
 #: which reads of the labelled scans only what fixes the network's frame to the category's;
-#: predict reads one plain sample. "default": what ships: the paper's calibration, and two
-#: label-free predict steps, the stray filter (:mod:`opalign.data.strays`) and the consensus
-#: over samples (:data:`DEFAULT_CONSENSUS`). "supervised": every stage fitted on the labelled
+#: predict reads one plain sample. "default": what ships: the paper's calibration, and three
+#: label-free predict steps: the stray filter (:mod:`opalign.data.strays`), the part poses
+#: refined against the network's own reconstruction (:mod:`opalign.inference.part_icp`), and
+#: the consensus over samples (:data:`DEFAULT_CONSENSUS`). "supervised": every stage fitted on the labelled
 #: scans' ground truth (a template of their GT parts, frame classifiers on their GT rotations,
 #: state lines on their GT states, search steps chosen by their GT errors): opt-in, and
 #: reported apart.
@@ -1283,10 +1295,11 @@ def calibrate_stages(net, scans: Sequence, category: str, num_points: int, stage
     full = check_stages(stages) == "supervised"
     if not scans:
         return learned_frame(get_category(category))
+    observed = {"paper": {"drop_strays": False}, "default": {"part_icp": True}}.get(stages, {})
     calibration = calibrate_net(net, scans, category, num_points, seed, on_scan=on_scan, second_mode=full,
-                                frames=full, template=full, states=full, deadline=deadline)
-    steps = {"paper": {"drop_strays": False}, "default": {"consensus": DEFAULT_CONSENSUS}}.get(stages, {})
-    return dataclasses.replace(calibration, labelled_scans=len(scans), **steps)
+                                frames=full, template=full, states=full, deadline=deadline, **observed)
+    consensus = DEFAULT_CONSENSUS if stages == "default" else calibration.consensus
+    return dataclasses.replace(calibration, labelled_scans=len(scans), consensus=consensus)
 
 
 def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_gt: np.ndarray, fold: np.ndarray,

@@ -25,7 +25,7 @@ from .losses import LossConfig
 DEFAULT_ITERATIONS = 4000
 
 #: The default recipe's three departures from the paper, each measured with
-#: scripts/diagnose_training.py (docs/diagnostics/) on suitcases and then on the test splits
+#: scripts/diagnose_training.py (docs/dev/diagnostics/) on suitcases and then on the test splits
 #: (docs/results.md):
 #: - a per-instance stretch of Y_base (NetConfig.recon_stretch, bound 0.2): without it, a Y
 #:   pinned to the template's proportions makes the part level fit each instance's proportions
@@ -91,7 +91,7 @@ class TrainConfig:
                      part rotation error went from 5.68 to 3.59 degrees, the washer's from 11.20
                      to 8.97, the laptop's from 23.38 to 9.89, and on clean scans the suitcase's
                      from 4.26 to 3.45 and the drawer's from 6.05 to 5.00, where the laptop's
-                     rose from 3.78 to 4.59 (docs/limitations.md). A config written before the
+                     rose from 3.78 to 4.59 (docs/dev/limitations-0.1.md). A config written before the
                      field had none.
     checkpoint_every: steps between training checkpoints (0: none until the end).
     time_limit_s:    wall-clock budget of the whole run (data, training, calibration); the

@@ -3,7 +3,7 @@
 A self-supervised frame can be consistent across instances only up to a discrete turn. A
 suitcase's two shells or a laptop's two slabs, open at any angle, map onto each other by a half
 turn about the line that bisects them, and the network settles some scans one way and some the
-other (docs/limitations.md). A washer's door is hinged on the left of some instances and on the
+other (docs/dev/limitations-0.1.md). A washer's door is hinged on the left of some instances and on the
 right of others. The calibration's RANSAC fixes the majority's frame; a scan in the other mode
 is then wrong for every part at once, by about 180 degrees, or its door opens the wrong way.
 

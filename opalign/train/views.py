@@ -3,7 +3,7 @@
 The network's object frame is equivariant: it is as good from any direction, and so it cannot
 tell the faces of a near-box apart. A drawer's cabinet, a safe, an oven or a washer is a box
 whose faces differ only in details (a handle, a seam, a door's edge), and training settles many
-scans a quarter or a half turn off about one of the box's axes (docs/limitations.md). No
+scans a quarter or a half turn off about one of the box's axes (docs/dev/limitations-0.1.md). No
 template cost tells those turns apart: a box's back explains the points as well as its front.
 
 The camera does. Scans are taken the way a user takes them: the object stands on its support,

@@ -69,7 +69,7 @@ class StandIn:
             pivots=norm.to_norm(gt.joint_pivots[:1]), directions=-tilt.apply(d)[None],
             labels=perm[np.maximum(labels_gt, 0)])
 
-    def predict(self, points_norm):
+    def predict(self, points_norm, cues=None):
         return self.answers[np.asarray(points_norm, dtype=np.float32).tobytes()]
 
 
