@@ -209,7 +209,7 @@ class OPAlignMethod(Method):
             # for the articulation search's kernels alike; a CUDA network is unaffected.
             with single_threaded():
                 obs = observe(self.net_, points, self.num_points_, seed, self.calibration_.drop_strays,
-                              self.calibration_.part_icp)
+                              self.calibration_.part_icp, self.calibration_.template_frame)
                 start = time.perf_counter()
                 parts, joints, labels, cost = assemble(self.calibration_, self.category_spec, obs)
             runs.append(_SampleRun(obs, parts, joints, labels, cost,

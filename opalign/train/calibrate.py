@@ -87,7 +87,7 @@ from scipy.spatial.transform import Rotation
 
 from ..categories import PRISMATIC, Category, get_category
 from ..data.cues import sensor_cues
-from ..inference import refine_part_poses
+from ..inference import refine_part_poses, to_template_frame
 from ..data.normalise import Normalisation, sample_indices
 from ..data.strays import sample_without_strays
 from ..errors import BadInputError
@@ -190,11 +190,13 @@ class Observation:
 
 
 def observe(net, points: np.ndarray, num_points: int, seed: int, drop_strays: bool = True,
-            part_icp: bool = False) -> Observation:
+            part_icp: bool = False, template_frame: bool = False) -> Observation:
     """Sample ``num_points`` of ``points`` (N, 3) (seeded; :func:`sample_indices`, or where
     ``drop_strays`` :func:`opalign.data.strays.sample_without_strays`), normalise the sample as
     training normalises its clouds, and run ``net.predict`` on it with the sample's sensor cues;
-    where ``part_icp``, refine its part poses (:func:`opalign.inference.refine_part_poses`)."""
+    where ``part_icp``, refine its part poses (:func:`opalign.inference.refine_part_poses`);
+    where ``template_frame``, pose the parts from the template's frame
+    (:func:`opalign.inference.to_template_frame`)."""
     start = time.perf_counter()
     rows = (sample_without_strays(points, num_points, seed) if drop_strays
             else sample_indices(len(points), num_points, seed))
@@ -205,6 +207,8 @@ def observe(net, points: np.ndarray, num_points: int, seed: int, drop_strays: bo
     estimate = net.predict(points_norm, cues=sensor_cues(norm.center))
     if part_icp:
         estimate = refine_part_poses(estimate, points_norm)
+    if template_frame:
+        estimate = to_template_frame(estimate, net.recon_head.template.detach().cpu().numpy())
     done = time.perf_counter()
     return Observation(rows, sample, norm, estimate,
                        {"sample": (sampled - start) * 1e3, "network": (done - sampled) * 1e3})
@@ -321,6 +325,8 @@ class NetCalibration:
         :func:`learned_frame`).
     part_icp: whether predict refines the network's part poses against its own
         reconstruction (:func:`opalign.inference.refine_part_poses`) before the rest.
+    template_frame: whether predict poses the parts from the shared template's frame rather
+        than the instance's reconstruction's (:func:`opalign.inference.to_template_frame`).
     """
 
     parts: Calibration
@@ -345,6 +351,7 @@ class NetCalibration:
     consensus: str = "one"
     labelled_scans: int | None = None
     part_icp: bool = False
+    template_frame: bool = False
 
     @property
     def learned_frame(self) -> bool:
@@ -370,6 +377,7 @@ class NetCalibration:
             "consensus": str(self.consensus),
             "labelled_scans": self.labelled_scans,
             "part_icp": bool(self.part_icp),
+            "template_frame": bool(self.template_frame),
             **{step: bool(getattr(self, step)) for step in SEARCH_STEPS},
             **{f"{step}_cross_validated": getattr(self, f"{step}_cross_validated") for step in SEARCH_STEPS},
         }
@@ -437,7 +445,8 @@ class NetCalibration:
                    **{step: bool(obj.get(step, False)) for step in SEARCH_STEPS},
                    **{f"{step}_cross_validated": v for step, v in steps.items()}, consensus=consensus,
                    labelled_scans=_labelled_count(obj.get("labelled_scans")),
-                   part_icp=bool(obj.get("part_icp", False)))
+                   part_icp=bool(obj.get("part_icp", False)),
+                   template_frame=bool(obj.get("template_frame", False)))
 
 
 def _labelled_count(value) -> int | None:
@@ -1106,12 +1115,13 @@ def _template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, s
 
 
 def _observed(net, scans: Sequence, num_points: int, seed: int, on_scan: Callable[[], None] | None = None,
-              drop_strays: bool = True, part_icp: bool = False) -> tuple[list, list, np.ndarray]:
+              drop_strays: bool = True, part_icp: bool = False, template_frame: bool = False
+              ) -> tuple[list, list, np.ndarray]:
     """(each training scan's :func:`observe`, its sample's GT labels (n,), the scans' GT part
     rotations (S, P, 3, 3)); ``on_scan`` is called after each scan's prediction."""
     observations, labels_gt = [], []
     for scan in scans:
-        obs = observe(net, scan.points, num_points, seed, drop_strays, part_icp)
+        obs = observe(net, scan.points, num_points, seed, drop_strays, part_icp, template_frame)
         observations.append(obs)
         labels_gt.append(np.asarray(scan.gt.labels)[scan.rows[obs.rows]])
         if on_scan is not None:
@@ -1131,7 +1141,8 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
                   on_scan: Callable[[], None] | None = None, second_mode: bool = True,
                   frames: bool = True, template: bool = True, units_tried: Sequence[str] = UNITS,
                   cell_shares: Sequence[float] = CELL_SHARES, deadline: float | None = None,
-                  states: bool = True, drop_strays: bool = True, part_icp: bool = False) -> NetCalibration:
+                  states: bool = True, drop_strays: bool = True, part_icp: bool = False,
+                  template_frame: bool = False) -> NetCalibration:
     """Calibrate a trained network on training scans with GT (the module docstring's steps).
 
     scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
@@ -1143,7 +1154,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     (:data:`opalign.train.template.CELL_SHARES`), the first of each the incumbent, and whether
     to search again (:data:`SEARCH_STEPS`: from the root's faces, from its shifts, with the
     template stretched); ``states``: fit the state correction (all four False:
-    the paper's calibration). ``drop_strays`` and ``part_icp``: how predict observes a scan
+    the paper's calibration). ``drop_strays``, ``part_icp``, ``template_frame``: how predict observes a scan
     (:func:`observe`), which the calibration observes its scans with and keeps.
     ``deadline``: the :func:`time.monotonic` time by which the template's builds must end (a
     training run's time budget): a build after the first is tried only where the longest one
@@ -1152,7 +1163,8 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     cat = get_category(category)
     if not scans:
         raise BadInputError("the calibration needs at least one training scan with ground truth")
-    observations, labels_gt, R_gt = _observed(net, scans, num_points, seed, on_scan, drop_strays, part_icp)
+    observations, labels_gt, R_gt = _observed(net, scans, num_points, seed, on_scan, drop_strays, part_icp,
+                                              template_frame)
     t_gt = np.stack([o.norm.to_norm(s.gt.part_translations) for o, s in zip(observations, scans)])
     net_labels, parts = _fit_mode(observations, labels_gt, R_gt, t_gt, np.arange(len(scans)), seed)
 
@@ -1168,7 +1180,8 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
                       f"on a part's frame; the network's frame is not yet consistent", RuntimeWarning,
                       stacklevel=2)
     calibration = NetCalibration(parts, net_labels, np.full(J, FROM_PARTS, dtype=np.int64), axes, pivots,
-                                 np.zeros(J), drop_strays=drop_strays, part_icp=part_icp)
+                                 np.zeros(J), drop_strays=drop_strays, part_icp=part_icp,
+                                 template_frame=template_frame)
     S = len(scans)
     groups, fold = _instance_folds(scans, seed)
     cross_validated = len(np.unique(fold)) > 1
@@ -1279,6 +1292,8 @@ CALIBRATION_STAGES = ("paper", "default", "supervised")
 
 #: The consensus rule of the default stages, chosen on the validation split (docs/results.md).
 DEFAULT_CONSENSUS = "medoid"
+#: Whether the default stages pose the parts from the template's frame.
+TEMPLATE_FRAME = True
 
 
 def check_stages(stages: str) -> str:
@@ -1295,7 +1310,8 @@ def calibrate_stages(net, scans: Sequence, category: str, num_points: int, stage
     full = check_stages(stages) == "supervised"
     if not scans:
         return learned_frame(get_category(category))
-    observed = {"paper": {"drop_strays": False}, "default": {"part_icp": True}}.get(stages, {})
+    observed = {"paper": {"drop_strays": False},
+                "default": {"part_icp": True, "template_frame": TEMPLATE_FRAME}}.get(stages, {})
     calibration = calibrate_net(net, scans, category, num_points, seed, on_scan=on_scan, second_mode=full,
                                 frames=full, template=full, states=full, deadline=deadline, **observed)
     consensus = DEFAULT_CONSENSUS if stages == "default" else calibration.consensus

@@ -78,7 +78,7 @@ def _unit(v):
 
 
 def calibration_scans(scans):
-    config = TrainConfig("laptop", num_points=NUM_POINTS, pool_points=512)
+    config = TrainConfig("laptop", num_points=NUM_POINTS, pool_points=512, calibration_scans=len(scans))
     return [reduce_scan(s, i, config)[1] for i, s in enumerate(scans)]
 
 
