@@ -4,7 +4,7 @@ import pytest
 
 from opalign import __version__
 
-COMMANDS = ["predict", "evaluate", "train", "generate", "models", "bench"]
+COMMANDS = ["predict", "evaluate", "train", "calibrate", "generate", "models", "bench"]
 
 
 def one_error_line(proc):
