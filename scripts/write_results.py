@@ -38,8 +38,10 @@ from opalign.eval.runner import format_summary  # noqa: E402
 
 BUDGETS = (1, 5, 20, 100)
 SHIPPED_LABELS = 20
-#: The sections carried over from the page this one replaces.
-CARRIED = ("## icp", "## Supervised: the previous release")
+#: The sections carried over from the page this one replaces (the first where --supervised does
+#: not measure it again).
+SUPERVISED = "## Supervised: 20 labelled scans"
+CARRIED = (SUPERVISED, "## icp", "## Supervised: the previous release")
 
 
 def run(args: list) -> None:
@@ -154,11 +156,13 @@ def main() -> None:
     parser.add_argument("--data", default=str(DATA))
     parser.add_argument("--categories", default=",".join(CATEGORIES))
     parser.add_argument("--force", action="store_true")
+    parser.add_argument("--supervised", action="store_true",
+                        help="also calibrate each model with --stages supervised and score it")
     args = parser.parse_args()
     DATA = Path(args.data)
     page = Page(args.force)
     categories = args.categories.split(",")
-    shipped, paper, unseen = [], [], []
+    shipped, paper, unseen, supervised = [], [], [], []
     budget = {n: [] for n in BUDGETS}
     for category in categories:
         test = page.generated(category, "test", 200, 0)
@@ -170,12 +174,24 @@ def main() -> None:
             budget[n].append(shipped[-1] if n == SHIPPED_LABELS else page.evaluated(
                 page.calibrated(category, train, n, "default"), test, f"budget-{n}/{category}"))
         unseen.append(page.evaluated(category, unseen_objects(page, category), f"unseen/{category}"))
-    write(categories, shipped, paper, budget, unseen, page.commands)
+        if args.supervised:
+            supervised.append(page.evaluated(page.calibrated(category, train, SHIPPED_LABELS, "supervised"), test,
+                                             f"supervised/{category}"))
+    write(categories, shipped, paper, budget, unseen, supervised, page.commands)
 
 
-def write(categories, shipped, paper, budget, unseen, commands) -> None:
+def write(categories, shipped, paper, budget, unseen, supervised, commands) -> None:
     path = ROOT / "docs" / "results.md"
     carried = carried_sections(path)
+    if supervised:
+        carried = [c for c in carried if not c.startswith(SUPERVISED)]
+        carried.insert(0, "\n".join([
+            SUPERVISED, "",
+            "Reported apart: `--stages supervised` on the same networks and the same 20 labelled scans.",
+            "It fits a template of their GT parts, frame classifiers on their GT rotations and state lines on their GT states.",
+            "",
+            *compact_table({"default": shipped, "supervised": supervised}),
+        ]))
     lines = [
         "# Results",
         "",
