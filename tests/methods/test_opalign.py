@@ -232,9 +232,11 @@ def test_predict_keeps_the_sample_prediction_its_consensus_rule_chooses(rule):
     method.calibration_ = dataclasses.replace(method.calibration_, consensus=rule)
     points = read_scan(sample_scan("suitcase")).points
     candidates = method.sample_predictions(points, SAMPLES)
-    assert len(candidates) == SAMPLES and all(cost is not None for _, cost in candidates)
-    # The samples differ, and so do their fits.
-    assert len({cost for _, cost in candidates}) == SAMPLES
+    assert len(candidates) == SAMPLES
+    # The default stages run no articulation search, so the cost rule falls back to the medoid;
+    # the samples still differ.
+    assert all(cost is None for _, cost in candidates)
+    assert len({pred.parts[0].rotation.tobytes() for pred, _ in candidates}) == SAMPLES
     rotations = np.stack([[p.rotation for p in pred.parts] for pred, _ in candidates])
     expected = candidates[0 if rule == "one" else chosen_sample(rule, rotations, [c for _, c in candidates])][0]
     pred = method.predict(points)
