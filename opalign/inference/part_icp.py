@@ -7,10 +7,11 @@ Frames. The network's estimate poses each part p of its reconstruction Y in the 
 The input is a single view, so it is the input that moves onto the complete Y, never the
 reverse.
 
-Chosen on the validation split (docs/results.md): 30 iterations within 0.1 normalised units.
-On 60 validation scans each, one sample, under the paper's calibration, the mean part rotation
-error went 17.7 -> 16.5 degrees (laptop), 18.2 -> 16.4 (suitcase), 46.1 -> 45.3 (safe);
-0.05 and 0.2 units read within 0.3 degrees of 0.1.
+An option of the calibration (``calibrate_net(..., part_icp=True)``), not a default stage. On
+60 validation scans each it helped the laptop, the suitcase and the safe (one sample, the paper's
+calibration: 17.7 -> 16.5, 18.2 -> 16.4, 46.1 -> 45.3 degrees). Over all nine categories of
+the validation split, with the template's frame, it lost: 34.88 -> 35.48 degrees (the washer
+42.8 -> 54.1). 30 iterations within 0.1 normalised units; 0.05 and 0.2 read within 0.3 degrees.
 """
 
 from __future__ import annotations

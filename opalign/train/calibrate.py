@@ -1282,9 +1282,12 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
 #: own calibration (label permutation, per-part offsets by RANSAC, each joint axis's source),
 #: which reads of the labelled scans only what fixes the network's frame to the category's;
 #: predict reads one plain sample. "default": what ships: the paper's calibration, and three
-#: label-free predict steps: the stray filter (:mod:`opalign.data.strays`), the part poses
-#: refined against the network's own reconstruction (:mod:`opalign.inference.part_icp`), and
-#: the consensus over samples (:data:`DEFAULT_CONSENSUS`). "supervised": every stage fitted on the labelled
+#: label-free predict steps: the stray filter (:mod:`opalign.data.strays`), the parts posed from
+#: the template's frame (:mod:`opalign.inference.template_frame`), and the consensus over
+#: samples (:data:`DEFAULT_CONSENSUS`). The validation split's mean part rotation over the nine
+#: (100 scans each, 20 labelled, medoid): paper and strays 35.91 deg, with the template's frame
+#: 34.88, with part ICP (:mod:`opalign.inference.part_icp`) too 35.48, with part ICP alone 36.12;
+#: so part ICP is an option of :func:`calibrate_net`, not a default. "supervised": every stage fitted on the labelled
 #: scans' ground truth (a template of their GT parts, frame classifiers on their GT rotations,
 #: state lines on their GT states, search steps chosen by their GT errors): opt-in, and
 #: reported apart.
@@ -1292,8 +1295,7 @@ CALIBRATION_STAGES = ("paper", "default", "supervised")
 
 #: The consensus rule of the default stages, chosen on the validation split (docs/results.md).
 DEFAULT_CONSENSUS = "medoid"
-#: Whether the default stages pose the parts from the template's frame.
-TEMPLATE_FRAME = True
+
 
 
 def check_stages(stages: str) -> str:
@@ -1311,7 +1313,7 @@ def calibrate_stages(net, scans: Sequence, category: str, num_points: int, stage
     if not scans:
         return learned_frame(get_category(category))
     observed = {"paper": {"drop_strays": False},
-                "default": {"part_icp": True, "template_frame": TEMPLATE_FRAME}}.get(stages, {})
+                "default": {"template_frame": True}}.get(stages, {})
     calibration = calibrate_net(net, scans, category, num_points, seed, on_scan=on_scan, second_mode=full,
                                 frames=full, template=full, states=full, deadline=deadline, **observed)
     consensus = DEFAULT_CONSENSUS if stages == "default" else calibration.consensus
