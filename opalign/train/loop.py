@@ -210,6 +210,10 @@ def train(config: TrainConfig, data_dir: str | os.PathLike | None = None, checkp
         if created:
             import torch.distributed as dist
 
+            # Every process leaves together: gloo aborts a process whose peer tears the group
+            # down under it ("terminate called without an active exception", about one run in
+            # four on 2 cores once the calibration took a second).
+            dist.barrier()
             dist.destroy_process_group()
 
 
@@ -317,8 +321,9 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
         calibration = calibrate_stages(net, data.calibration, config.category, config.num_points,
                                        config.calibration_stages, PREDICT_SEED, on_scan=tick, deadline=deadline)
         calibrate_s = time.monotonic() - t0
-    # The other ranks do not wait for rank 0's calibration at a barrier: it may outlast the process
-    # group's timeout (gloo's 30 minutes, NCCL's 10; the eyeglasses' took 39 minutes on one core).
+    # The other ranks wait for rank 0's calibration only when they leave the group (:func:`train`):
+    # reading at most ``calibration_scans`` labelled scans (20 by default) it ends well within the
+    # group's timeout (gloo's 30 minutes, NCCL's 10); 0.1's calibration of 500 scans did not.
     seconds = {"data": data_s, "train": train_s, "calibrate": calibrate_s,
                "total": time.monotonic() - start, "before_resume": elapsed_before}
     return TrainResult(config, net, calibration, history, step, stopped_early, seconds, data.source, rank, world)
