@@ -99,6 +99,7 @@ from .modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fi
 from .template import (CELL_SHARES, UNITS, PartTemplate, build_template, fit_articulation, metres_per_unit, part_labels,
                        posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches)
 from .boxframe import face_frames, surface_normals
+from .config import CALIBRATION_STAGES
 from .consensus import checked_rule
 from .turns import TURN_HIDDEN, TURN_PENALTY, turn_features
 from .states import StateCorrection, fit_lines
@@ -1278,7 +1279,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     return calibration
 
 
-#: The calibration's stage sets (``opalign calibrate --stages``). "paper": the OP-Align paper's
+#: The calibration's stage sets (:data:`opalign.train.config.CALIBRATION_STAGES`). "paper": the OP-Align paper's
 #: own calibration (label permutation, per-part offsets by RANSAC, each joint axis's source),
 #: which reads of the labelled scans only what fixes the network's frame to the category's;
 #: predict reads one plain sample. "default": what ships: the paper's calibration, and three
@@ -1291,7 +1292,6 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
 #: scans' ground truth (a template of their GT parts, frame classifiers on their GT rotations,
 #: state lines on their GT states, search steps chosen by their GT errors): opt-in, and
 #: reported apart.
-CALIBRATION_STAGES = ("paper", "default", "supervised")
 
 #: The consensus rule of the default stages, chosen on the validation split (docs/results.md).
 DEFAULT_CONSENSUS = "medoid"

@@ -57,6 +57,11 @@ CUE_CONES = {UPRIGHT: {"up_cone_deg": 60.0, "view_cone_deg": 90.0},
              FROM_ABOVE: {"up_cone_deg": None, "view_cone_deg": 60.0}}
 
 
+#: The calibration's stage sets, in ``opalign calibrate --stages`` order (what each fits:
+#: :func:`opalign.train.calibrate.calibrate_stages`).
+CALIBRATION_STAGES = ("paper", "default", "supervised")
+
+
 def recipe_net(category: str) -> dict:
     """The default recipe's network overrides for ``category``: :data:`RECIPE_NET` and the
     category's :data:`CUE_CONES`."""
@@ -156,8 +161,8 @@ class TrainConfig:
         if not (0.0 <= self.outliers <= 1.0 and self.outlier_spread > 0):
             raise BadInputError(f"training config: need outliers in 0..1 and outlier_spread > 0, got "
                                 f"{self.outliers!r} and {self.outlier_spread!r}")
-        if self.calibration_stages not in ("paper", "default", "supervised"):
-            raise BadInputError(f"training config: calibration_stages must be paper, default or supervised, "
+        if self.calibration_stages not in CALIBRATION_STAGES:
+            raise BadInputError(f"training config: calibration_stages must be one of {', '.join(CALIBRATION_STAGES)}, "
                                 f"got {self.calibration_stages!r}")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise BadInputError(f"training config: time_limit_s must be > 0 or None, got {self.time_limit_s}")
@@ -201,4 +206,4 @@ class TrainConfig:
         return sorted(k for k in mine if k not in free and mine[k] != theirs[k])
 
 
-__all__ = ["CUE_CONES", "DEFAULT_ITERATIONS", "RECIPE_LOSS", "RECIPE_NET", "TrainConfig", "recipe_net"]
+__all__ = ["CALIBRATION_STAGES", "CUE_CONES", "DEFAULT_ITERATIONS", "RECIPE_LOSS", "RECIPE_NET", "TrainConfig", "recipe_net"]

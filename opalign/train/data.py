@@ -196,21 +196,23 @@ def step_batch(pools: np.ndarray, config: TrainConfig, step: int, rank: int = 0,
     further), then :func:`normalise_clouds`; process ``rank`` of
     ``world`` takes the rank-th of ``world`` equal slices.
     """
+    return step_inputs(pools, None, config, step, rank, world)[0]
+
+
+def step_inputs(pools: np.ndarray, cues: np.ndarray | None, config: TrainConfig, step: int, rank: int = 0,
+                world: int = 1) -> tuple[np.ndarray, np.ndarray | None]:
+    """(the clouds of :func:`step_batch`, their sensor cues (B / world, 2, 3) float32 turned by
+    the same rotations, or None without ``cues``), from one draw. cues (S, 2, 3): the training
+    set's, row-matched with ``pools``."""
     draws = step_draws(config, step, pools.shape[0], pools.shape[1])
     share = config.batch_size // world
     mine = slice(rank * share, (rank + 1) * share)
     clouds = pools[draws.which[mine, None], draws.rows[mine]].astype(np.float64)  # (b, N, 3)
     clouds = np.einsum("bnj,bij->bni", clouds, draws.R[mine]) + draws.noise[mine]
-    return normalise_clouds(clouds)
-
-
-def step_cues(cues: np.ndarray, config: TrainConfig, step: int, rank: int = 0, world: int = 1) -> np.ndarray:
-    """(B / world, 2, 3) float32: the sensor cues of the clouds of :func:`step_batch`, turned
-    by the same rotations. cues (S, 2, 3): the training set's."""
-    draws = step_draws(config, step, cues.shape[0], config.pool_points)
-    share = config.batch_size // world
-    mine = slice(rank * share, (rank + 1) * share)
-    return np.einsum("bcj,bij->bci", cues[draws.which[mine]].astype(np.float64), draws.R[mine]).astype(np.float32)
+    if cues is None:
+        return normalise_clouds(clouds), None
+    turned = np.einsum("bcj,bij->bci", cues[draws.which[mine]].astype(np.float64), draws.R[mine])
+    return normalise_clouds(clouds), turned.astype(np.float32)
 
 
 def template_cloud(pools: np.ndarray, config: TrainConfig, cues: np.ndarray | None = None) -> np.ndarray:
@@ -229,5 +231,5 @@ def template_cloud(pools: np.ndarray, config: TrainConfig, cues: np.ndarray | No
 
 __all__ = ["CalibrationScan", "TrainingSet", "build_training_set", "count_folder_scans", "data_source",
            "folder_scans", "generated_scans", "normalise_clouds", "reduce_scan", "ReducedScan", "StepDraws",
-           "step_batch", "step_cues", "step_draws",
+           "step_batch", "step_draws", "step_inputs",
            "template_cloud"]

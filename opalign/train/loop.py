@@ -47,8 +47,7 @@ from .data import (
     folder_scans,
     generated_scans,
     reduce_scan,
-    step_batch,
-    step_cues,
+    step_inputs,
     template_cloud,
 )
 from .agreement import frame_agreement
@@ -276,8 +275,9 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
         lr = config.lr_at(step)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        x = torch.from_numpy(step_batch(data.pools, config, step, rank, world)).to(dev)
-        cues = None if data.cues is None else torch.from_numpy(step_cues(data.cues, config, step, rank, world)).to(dev)
+        clouds, turned = step_inputs(data.pools, data.cues, config, step, rank, world)
+        x = torch.from_numpy(clouds).to(dev)
+        cues = None if turned is None else torch.from_numpy(turned).to(dev)
         out = model(x, cues=cues)
         loss, terms = total_loss(out, loss_config)
         terms.update(frame_agreement(out.R_canon_cam.detach().cpu().numpy(), None if cues is None else cues.cpu().numpy()))

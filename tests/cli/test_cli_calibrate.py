@@ -82,3 +82,14 @@ def test_calibrate_bad_input(cli, unlabelled_model, plain_dir, laptop_test_dir, 
     line = one_error_line(cli("calibrate", "--model", "oven", "--data", laptop_test_dir, "--out", out))
     assert "laptop" in line and "oven" in line
     assert not out.exists()
+
+
+def test_the_stage_choices_are_the_library_s():
+    """The CLI writes its --stages choices out (importing the training package would load torch
+    at every start); they must stay the library's."""
+    from opalign.train.config import CALIBRATION_STAGES
+    from opalign_cli.main import cli
+
+    for name in ("train", "calibrate"):
+        option = next(p for p in cli.commands[name].params if p.name == "stages")
+        assert tuple(option.type.choices) == CALIBRATION_STAGES
