@@ -285,7 +285,7 @@ def calibrate(model, data, labelled, stages, out):
     import os
 
     from opalign.errors import BadInputError
-    from opalign.eval.runner import list_scans
+    from opalign.data.io import list_scans
     from opalign.data.io import read_scan
     from opalign.methods.registry import load_model
 
@@ -386,5 +386,8 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 def main():
     import warnings
 
+    from opalign.runtime import quiet_runtime
+
+    quiet_runtime()
     warnings.showwarning = _show_warning
     cli(prog_name="opalign")

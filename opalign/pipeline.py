@@ -7,7 +7,8 @@ import time
 from .data.io import read_scan
 from .data.scan import Scan
 from .errors import BadInputError
-from .methods.base import Method, Prediction
+from .methods.base import Method
+from .prediction import Prediction
 
 
 def predict_scan(method: Method, scan: Scan) -> Prediction:

@@ -18,7 +18,8 @@ import numpy as np
 from .categories import get_category
 from .data.scan import Scan
 from .errors import BadInputError
-from .methods.base import Method, Prediction
+from .methods.base import Method
+from .prediction import Prediction
 
 
 def _fail(check: str, message: str) -> None:

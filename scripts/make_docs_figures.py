@@ -30,7 +30,7 @@ from opalign.categories import get_category  # noqa: E402
 from opalign.data.generate.dataset import generate_scan, generate_scans  # noqa: E402
 from opalign.data.io import read_scan, write_scan_npz  # noqa: E402
 from opalign.data.scan import Scan  # noqa: E402
-from opalign.methods.base import JointEstimate, PartPose, Prediction  # noqa: E402
+from opalign.prediction import JointEstimate, PartPose, Prediction
 from opalign.viz import plot_prediction  # noqa: E402
 
 CATEGORY = "laptop"

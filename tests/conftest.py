@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import pytest
 
+from opalign.runtime import quiet_runtime
+
+# As the command line does, before torch or numba loads (the tests share two cores).
+quiet_runtime()
+
 
 def generated_scans(category: str, num: int, split: str, seed: int = 0):
     from opalign.data.generate.dataset import generate_scans

@@ -1,5 +1,6 @@
-"""The example notebooks: committed without outputs, equal to what scripts/make_notebooks.py
-writes, and each executed end to end, in an empty folder, by a kernel running this interpreter.
+"""The example notebooks: committed without outputs (the .ipynb files are their source), and
+each executed end to end, in an empty folder, by a kernel running this interpreter with no
+activated environment (its PATH does not hold the venv's scripts).
 
 The run log (one line per notebook: time, cells, where the executed copy lies) is printed at
 the end of the session by the terminal-summary hook of tests/conftest.py, with or without -s.
@@ -7,7 +8,6 @@ the end of the session by the terminal-summary hook of tests/conftest.py, with o
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import sys
@@ -24,23 +24,17 @@ KERNEL = "opalign-examples"
 CELL_TIMEOUT_S = 300
 
 
-def _script(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="session")
 def kernel_name(tmp_path_factory):
-    """A kernelspec that runs this interpreter with its folder first on PATH (as in an activated
-    virtual env, so that the notebooks' shell cells find `opalign`), and figures shown inline as
-    in Jupyter (the test suite itself runs with MPLBACKEND=Agg)."""
+    """A kernelspec that runs this interpreter, with the venv's scripts off PATH (as a kernel
+    started without activating the venv), and figures shown inline as in Jupyter (the test
+    suite itself runs with MPLBACKEND=Agg)."""
     root = tmp_path_factory.mktemp("jupyter")
     spec_dir = root / "kernels" / KERNEL
     spec_dir.mkdir(parents=True)
     env = {
-        "PATH": os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""),
+        "PATH": os.pathsep.join(p for p in os.environ.get("PATH", "").split(os.pathsep)
+                                if p != os.path.dirname(sys.executable)),
         "MPLBACKEND": "module://matplotlib_inline.backend_inline",
     }
     spec = {"argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
@@ -55,13 +49,9 @@ def test_there_are_the_five_example_notebooks():
     assert [name[:2] for name in NOTEBOOKS] == ["01", "02", "03", "04", "05"]
 
 
-def test_committed_notebooks_are_the_generated_ones_without_outputs():
-    make = _script("make_notebooks")
-    assert sorted(make.NOTEBOOKS) == NOTEBOOKS
+def test_committed_notebooks_hold_no_outputs():
     for name in NOTEBOOKS:
-        text = (EXAMPLES / name).read_text()
-        assert text == make.render(name), f"{name} differs: run scripts/make_notebooks.py"
-        cells = nbformat.reads(text, as_version=4).cells
+        cells = nbformat.read(EXAMPLES / name, as_version=4).cells
         assert all(not c.outputs and c.execution_count is None for c in cells if c.cell_type == "code"), name
 
 

@@ -1,4 +1,5 @@
-"""single_threaded runs its block on one torch and one numba thread and restores the caller's."""
+"""The runtime settings: single_threaded around small work, quiet_runtime for a process, and
+none at all on import."""
 
 import contextlib
 
@@ -26,3 +27,28 @@ def test_single_threaded_restores_the_callers_settings(raises):
         torch.set_num_threads(before[0])
         numba.set_num_threads(before[1])
 
+
+
+def _in_fresh_python(code: str, **env) -> str:
+    import os
+    import subprocess
+    import sys
+
+    environ = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"} | env
+    return subprocess.run([sys.executable, "-c", code], env=environ, capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+def test_importing_opalign_changes_no_process_wide_state():
+    # The libraries opalign uses add filters of their own when they load: load them first.
+    code = ("import os, warnings, numpy, scipy.special, numba, torch, sklearn.linear_model, open3d; "
+            "before = list(warnings.filters); "
+            "import opalign, opalign.kernels, opalign.methods.opalign, opalign.methods.icp; "
+            "print(os.environ.get('OMP_WAIT_POLICY'), warnings.filters == before)")
+    assert _in_fresh_python(code) == "None True"
+
+
+def test_quiet_runtime_asks_for_passive_waiting_unless_the_user_chose():
+    code = "import os; from opalign.runtime import quiet_runtime; quiet_runtime(); print(os.environ['OMP_WAIT_POLICY'])"
+    assert _in_fresh_python(code) == "PASSIVE"
+    assert _in_fresh_python(code, OMP_WAIT_POLICY="ACTIVE") == "ACTIVE"

@@ -13,7 +13,7 @@ is never timed), torch uses its default threads. Times are medians over ``repeat
 
 Run it on an otherwise idle machine: other busy processes on the same cores slow the parallel
 kernels more than the single-thread peers (far more with OpenMP's spin-waiting, which
-``import opalign`` turns off unless OMP_WAIT_POLICY is set), so the run warns when the load
+the command line turns off, :func:`opalign.runtime.quiet_runtime`), so the run warns when the load
 average exceeds the core count.
 """
 
@@ -87,7 +87,8 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
 
     from ..kernels import icosahedral_rotations, knn, nearest_neighbour, rodrigues, select_anchor
     from ..kernels.grid import pair_costs
-    from ..train.template import TAU_FRACTION, TEMPLATE_POINTS, part_grid
+    from ..inference.search import TAU_FRACTION, part_grid
+    from ..calibrate.template import TEMPLATE_POINTS
 
     cores = len(os.sched_getaffinity(0))
     numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, cores))

@@ -116,6 +116,20 @@ def read_scan(path: str | os.PathLike, max_points: int = MAX_POINTS, seed: int =
         raise BadInputError(problem, str(path)) from None
 
 
+def list_scans(data_dir: str) -> list[str]:
+    """Scan files anywhere under ``data_dir`` with a supported extension, sorted by path (the
+    OP-Align layout nests them: ``<category>_output/<split>/<object>/<sequence>/input_2/``)."""
+    root = Path(data_dir)
+    if not root.exists():
+        raise BadInputError("no such folder", data_dir)
+    if not root.is_dir():
+        raise BadInputError("is not a folder of scans", data_dir)
+    found = sorted(str(p) for p in root.rglob("*") if p.suffix.lower() in SUPPORTED_EXTENSIONS and p.is_file())
+    if not found:
+        raise BadInputError(f"holds no scan files ({', '.join(SUPPORTED_EXTENSIONS)})", data_dir)
+    return found
+
+
 def validate_points(
     points: np.ndarray, min_points: int = _MIN_POINTS, path: str | os.PathLike | None = None
 ) -> None:

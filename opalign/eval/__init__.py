@@ -1,15 +1,7 @@
-"""Evaluation: the SPEC section 4 metrics (:mod:`.metrics`) and the canonical-frame calibration
-learned methods need (:mod:`.calibration`). numpy and scipy only."""
+"""Evaluation: the metrics of the prediction contract (:mod:`.metrics`), the perturbations
+(:mod:`.perturb`) and the runner over a folder of scans (:mod:`.runner`). Only the metrics are
+imported here: numpy and scipy only."""
 
-from .calibration import (
-    Calibration,
-    apply_calibration,
-    calibrate_parts,
-    chordal_mean,
-    instance_offsets,
-    joint_rest_offset,
-    joint_to_canonical,
-)
 from .metrics import (
     IOU_THRESHOLDS,
     THRESHOLDS,
@@ -26,18 +18,11 @@ from .metrics import (
 )
 
 __all__ = [
-    "Calibration",
     "IOU_THRESHOLDS",
     "THRESHOLDS",
-    "apply_calibration",
     "best_permutation",
-    "calibrate_parts",
-    "chordal_mean",
     "direction_error_deg",
-    "instance_offsets",
     "iou_matrix",
-    "joint_rest_offset",
-    "joint_to_canonical",
     "matched_part_ious",
     "part_ious",
     "pivot_error",

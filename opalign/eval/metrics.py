@@ -36,7 +36,7 @@ from ..errors import BadInputError, ShapeError
 
 if TYPE_CHECKING:
     from ..data.scan import GroundTruth
-    from ..methods.base import Prediction
+    from ..prediction import Prediction
 
 THRESHOLDS = (5, 10, 15)
 """Degree / centimetre thresholds of the part and joint rates."""

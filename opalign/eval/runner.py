@@ -13,12 +13,11 @@ import json
 import os
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Iterable
 
 import numpy as np
 
-from ..data.io import SUPPORTED_EXTENSIONS, read_scan
+from ..data.io import list_scans, read_scan
 from ..errors import BadInputError
 from ..files import atomic_output
 from ..methods.base import Method
@@ -39,20 +38,6 @@ class Evaluation:
     rows: list[dict] = field(default_factory=list)
     failures: list[tuple[str, str]] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
-
-
-def list_scans(data_dir: str) -> list[str]:
-    """Scan files anywhere under ``data_dir`` with a supported extension, sorted by path (the
-    OP-Align layout nests them: ``<category>_output/<split>/<object>/<sequence>/input_2/``)."""
-    root = Path(data_dir)
-    if not root.exists():
-        raise BadInputError("no such folder", data_dir)
-    if not root.is_dir():
-        raise BadInputError("is not a folder of scans", data_dir)
-    found = sorted(str(p) for p in root.rglob("*") if p.suffix.lower() in SUPPORTED_EXTENSIONS and p.is_file())
-    if not found:
-        raise BadInputError(f"holds no scan files ({', '.join(SUPPORTED_EXTENSIONS)})", data_dir)
-    return found
 
 
 def evaluate_dir(

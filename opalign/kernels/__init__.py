@@ -6,12 +6,10 @@ raising :class:`opalign.errors.ShapeError`); kernels return indices and distance
 gradients: :mod:`opalign.ops` gathers and differentiates in torch.
 
 Threads: the parallel kernels use Numba's threads (``numba.set_num_threads``). On cores shared
-with other busy processes OpenMP's spin-waiting makes them many times slower, which is why
-``import opalign`` sets ``OMP_WAIT_POLICY=PASSIVE`` unless it is set; it only takes effect if
-opalign is imported before torch or numba loads the OpenMP runtime.
+with other busy processes OpenMP's spin-waiting makes them many times slower: the command line
+sets ``OMP_WAIT_POLICY=PASSIVE`` (:func:`opalign.runtime.quiet_runtime`), and a script may too,
+before torch or numba loads the OpenMP runtime.
 """
-
-import warnings
 
 from .anchors import select_anchor
 from .grid import NearestGrid
@@ -29,10 +27,6 @@ from .joints import (
 )
 from .knn import knn
 from .nn import farthest_point_sample, nearest_neighbour
-
-# Numba probes TBB before OpenMP; an old TBB on the system makes it warn at the first parallel
-# call although it then runs fine on OpenMP. Nothing for a user to act on.
-warnings.filterwarnings("ignore", message="The TBB threading layer requires TBB version")
 
 __all__ = [
     "NearestGrid",

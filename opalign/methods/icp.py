@@ -32,7 +32,8 @@ from ..files import atomic_output
 from ..kernels.anchors import select_anchor
 from ..kernels.group import icosahedral_rotations
 from ..kernels.joints import nearest_rotation
-from .base import JointEstimate, Method, NotFittedError, PartPose, Prediction
+from ..prediction import JointEstimate, PartPose, Prediction
+from .base import Method, NotFittedError
 
 FORMAT_VERSION = 1
 

@@ -1,9 +1,10 @@
-"""Self-supervised training of the OP-Align network.
+"""Self-supervised training of the OP-Align network: it reads no labels.
 
 Modules: :mod:`.losses` (the paper's losses), :mod:`.config` (the run's settings),
-:mod:`.data` (point pools and per-step batches), :mod:`.loop` (the loop, checkpoints, resume,
-DDP), :mod:`.calibrate` (the final calibration, the only reader of GT), :mod:`.checkpoint`
-(model and training-state files). Only the losses are imported here; the rest load on use.
+:mod:`.data` (point pools, sensor cues and per-step batches), :mod:`.agreement` (the label-free
+frame-consistency signal), :mod:`.loop` (the loop, checkpoints, resume, DDP). The loop ends
+by handing at most ``calibration_scans`` labelled scans to :mod:`opalign.calibrate`. Only the
+losses are imported here; the rest load on use.
 """
 
 from .losses import TERMS, LossConfig, loss_terms, total_loss

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from ..calibrate import CALIBRATION_STAGES
 from ..categories import FROM_ABOVE, UPRIGHT, get_category
 from ..errors import BadInputError, check_fields
 from ..nn import NetConfig
@@ -57,11 +58,6 @@ CUE_CONES = {UPRIGHT: {"up_cone_deg": 60.0, "view_cone_deg": 90.0},
              FROM_ABOVE: {"up_cone_deg": None, "view_cone_deg": 60.0}}
 
 
-#: The calibration's stage sets, in ``opalign calibrate --stages`` order (what each fits:
-#: :func:`opalign.train.calibrate.calibrate_stages`).
-CALIBRATION_STAGES = ("paper", "default", "supervised")
-
-
 def recipe_net(category: str) -> dict:
     """The default recipe's network overrides for ``category``: :data:`RECIPE_NET` and the
     category's :data:`CUE_CONES`."""
@@ -105,7 +101,7 @@ class TrainConfig:
                      below this that hold GT (the only GT any step reads; 20 by default; 0:
                      none, and the model predicts in its own learned frame).
     calibration_stages: which stages the calibration fits on them
-                     (:data:`opalign.train.calibrate.CALIBRATION_STAGES`: "paper", "default",
+                     (:data:`opalign.calibrate.stages.CALIBRATION_STAGES`: "paper", "default",
                      or the opt-in "supervised"). A config written before the field was
                      calibrated the supervised way.
     net / loss:      overrides of :class:`opalign.nn.NetConfig` and
@@ -206,4 +202,4 @@ class TrainConfig:
         return sorted(k for k in mine if k not in free and mine[k] != theirs[k])
 
 
-__all__ = ["CALIBRATION_STAGES", "CUE_CONES", "DEFAULT_ITERATIONS", "RECIPE_LOSS", "RECIPE_NET", "TrainConfig", "recipe_net"]
+__all__ = ["CUE_CONES", "DEFAULT_ITERATIONS", "RECIPE_LOSS", "RECIPE_NET", "TrainConfig", "recipe_net"]

@@ -6,7 +6,7 @@ A batch cloud is ``num_points`` of a pool, rotated by a random rotation, jittere
 normalised again (its own centre and mean radius), as ``predict`` normalises its sample.
 
 Ground truth never reaches the training loop: :class:`TrainingSet` keeps it, untouched, in
-``calibration`` (:class:`CalibrationScan` records), which only :mod:`opalign.train.calibrate`
+``calibration`` (:class:`CalibrationScan` records), which only :mod:`opalign.calibrate`
 reads.
 
 Batches are a pure function of (seed, step): the clouds of step ``t`` come from a generator
@@ -25,6 +25,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..data.cues import sensor_cues, sensor_frame
+from ..data.generate import generate_scan, generate_scans
+from ..data.io import list_scans, read_scan, scan_from_arrays
 from ..data.noise import add_stray_returns
 from ..data.normalise import MEAN_RADIUS, Normalisation, sample_indices
 from ..data.scan import Scan
@@ -111,9 +113,6 @@ def generated_scans(config: TrainConfig, workers: int = 1, rank: int = 0, world:
     """(index, scan) of the training scans of ``config`` made by the generator, in memory, one
     at a time (train split, seed ``config.seed``, ``config.num_instances`` objects). With
     ``world`` > 1, only scans ``rank, rank + world, ...`` (the caller gathers the shares)."""
-    from ..data.generate import generate_scan, generate_scans
-    from ..data.io import scan_from_arrays
-
     if workers > 1 and world == 1:
         records = generate_scans(config.category, config.num_scans, seed=config.seed, split="train",
                                  instances=config.num_instances, workers=workers)
@@ -129,17 +128,12 @@ def generated_scans(config: TrainConfig, workers: int = 1, rank: int = 0, world:
 def folder_scans(folder: str | os.PathLike, rank: int = 0, world: int = 1) -> Iterator[tuple[int, Scan]]:
     """(index, scan) of every scan file under ``folder`` (sorted by path, as the evaluation lists
     them), read one at a time; with ``world`` > 1 only this process's share."""
-    from ..data.io import read_scan
-    from ..eval.runner import list_scans
-
     for index, path in enumerate(list_scans(str(folder))):
         if index % world == rank:
             yield index, read_scan(path)
 
 
 def count_folder_scans(folder: str | os.PathLike) -> int:
-    from ..eval.runner import list_scans
-
     return len(list_scans(str(folder)))
 
 

@@ -8,7 +8,7 @@ Steps (OP-Align sec. 3-4; DESIGN.md): preload the training scans as point pools 
 memory when no folder is given); set Y_base from the first training cloud; per step, a global
 batch that is a pure function of (seed, step) (:func:`opalign.train.data.step_batch`), the
 losses of :func:`opalign.train.losses.total_loss`, one Adam step at the halving learning rate
-of :meth:`TrainConfig.lr_at`; then the calibration (:mod:`opalign.train.calibrate`), the only
+of :meth:`TrainConfig.lr_at`; then the calibration (:mod:`opalign.calibrate`), the only
 step that reads GT. Everything but the calibration sees points only.
 
 Same seed, same curve: weights start from ``torch.manual_seed(seed)``, batches from
@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 
+from .. import __version__
 from ..errors import BadInputError
 from .config import TrainConfig
 from .data import (
@@ -51,12 +52,17 @@ from .data import (
     template_cloud,
 )
 from .agreement import frame_agreement
-from .template import CROSS_VALIDATED
+from .losses import LossConfig, total_loss
+from ..calibrate import calibrate_stages
+from ..calibrate.records import calibration_records
+from ..checkpoint import load_checkpoint, save_checkpoint
+from ..inference.model_file import Model, save_model
+from ..nn import NetConfig, OPAlignNet
 
 Progress = Callable[[str, int, int, dict], None]
 
 # Seconds per calibration scan that the time budget keeps back for the calibration: a prediction
-# and the part template's eight builds, each cross-validated (opalign.train.calibrate), took 1.7
+# and the part template's eight builds, each cross-validated (opalign.calibrate), took 1.7
 # to 5.0 s per scan on one core of the 2-core machine (the suitcase's 874 s to the basket's 2,480
 # for 500 scans). Where they take longer, the calibration leaves out the builds that would pass
 # the budget's end (its deadline).
@@ -69,7 +75,7 @@ class TrainResult:
     """What :func:`train` made.
 
     net: the trained :class:`opalign.nn.OPAlignNet` (eval mode); calibration: the
-    :class:`opalign.train.calibrate.NetCalibration` (None on ranks other than 0); history: per
+    :class:`opalign.inference.calibration.NetCalibration` (None on ranks other than 0); history: per
     step, the loss terms and "lr"; steps: steps done in all (resumed ones included);
     stopped_early: the time budget ended the loop before ``config.iterations``; seconds: wall
     time of "data", "train", "calibrate" and "total" in this process; source: the data's
@@ -158,7 +164,6 @@ def _training_state(config: TrainConfig, net, optimizer, step: int, history: lis
 
 def _resume(path: str, config: TrainConfig, net, optimizer) -> tuple[int, list, float]:
     """Load a training checkpoint into ``net`` and ``optimizer``: (step, history, elapsed_s)."""
-    from .checkpoint import load_checkpoint
 
     data = load_checkpoint(path, "training", ("config", "step", "state", "optimizer", "history"))
     try:
@@ -229,10 +234,6 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
     import torch
     import torch.distributed as dist
 
-    from ..nn import NetConfig, OPAlignNet
-    from .calibrate import calibrate_stages
-    from .checkpoint import save_checkpoint
-    from .losses import LossConfig, total_loss
 
     start = time.monotonic() if _start is None else _start
     data_s = time.monotonic() - start
@@ -357,10 +358,9 @@ def train_model(config: TrainConfig, out: str | os.PathLike, data_dir: str | os.
     checkpoint = training_checkpoint_path(out) if checkpoint is None else os.fspath(checkpoint)
     result = train(config, data_dir, checkpoint, resume, device, progress, workers)
     if result.rank == 0:
-        from ..methods.opalign import OPAlignMethod
-
-        method = OPAlignMethod.from_training(result, record)
-        method.save(out)
+        result.net.eval()
+        save_model(out, Model(config.category, result.net, result.calibration, config.num_points, PREDICT_SEED,
+                              run_record(result, record)))
     return result
 
 
@@ -369,6 +369,7 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
     final = result.history[-1] if result.history else {}
     return {
         **(extra or {}),
+        "opalign_version": __version__,
         "category": result.config.category,
         "seed": result.config.seed,
         "data": result.source,
@@ -399,73 +400,5 @@ def _final_agreement(history: list[dict], window: int = 100) -> dict | None:
     return {k: round(float(np.mean([h[k] for h in last if k in h])), 3) for k in keys} | {"steps": len(last)}
 
 
-def calibration_records(calibration) -> dict:
-    """The record entries of a calibration's second frame mode, frame corrections, part template,
-    search steps (``calibration_<step>`` for each of :data:`opalign.train.calibrate.SEARCH_STEPS`:
-    whether used, and the cross-validated mean part rotation error without and with it) and state
-    correction (each None where it has none), and whether predict drops stray returns from its
-    sample."""
-    from .calibrate import SEARCH_STEPS
-
-    states = None if calibration is None else calibration.state_correction
-    steps = {}
-    for step in SEARCH_STEPS:
-        figures = None if calibration is None else getattr(calibration, f"{step}_cross_validated")
-        steps[f"calibration_{step}"] = None if figures is None else {"used": bool(getattr(calibration, step)),
-                                                                      "cross_validated": figures}
-    return {"calibration_second_mode": second_mode_record(calibration),
-            "calibration_frames": frames_record(calibration),
-            "calibration_template": template_record(calibration),
-            **steps,
-            "calibration_state_correction": None if states is None else states.to_dict(),
-            "calibration_drop_strays": None if calibration is None else bool(calibration.drop_strays)}
-
-
-def second_mode_record(calibration) -> dict | None:
-    """The calibration's second frame mode for a model's record: the share of training scans in
-    it and their mean part rotation error (degrees) under the first mode alone and with the
-    classifier's choice, and whether the classifier reads the views; None without one."""
-    second = None if calibration is None else calibration.second
-    if second is None:
-        return None
-    return {"share": round(second.share, 3), "error_first_deg": round(second.error_first_deg, 2),
-            "error_chosen_deg": round(second.error_chosen_deg, 2), "views": second.views is not None}
-
-
-def frames_record(calibration) -> dict | None:
-    """The calibration's object frame corrections for a model's record: the box frame, the view
-    prior's template weight (None: no view prior), which turn classifier chooses ("linear",
-    "hidden"; None: none) among the turns of how many side directions' frames, and the
-    cross-validated mean part rotation error (degrees) of each way tried; None where none was
-    tried."""
-    figures = None if calibration is None else calibration.frames_cross_validated
-    if figures is None:
-        return None
-    prior = calibration.view_prior
-    return {"box_frame": bool(calibration.box_frame),
-            "view_prior_template_weight": None if prior is None else float(prior.template_weight),
-            "view_prior_classifier": None if prior is None or prior.classifier is None else (
-                "linear" if prior.classifier.hidden is None else "hidden"),
-            "view_prior_sides": None if prior is None else prior.sides,
-            "cross_validated_rotation_deg": {k: round(v, 2) for k, v in figures.items()}}
-
-
-def template_record(calibration) -> dict | None:
-    """The calibration's part template for a model's record: what predict takes of the search,
-    the margins of its labels and of its cost, its units, and the cross-validated figures behind them
-    (:data:`opalign.train.template.CROSS_VALIDATED`: mean part IoU and rotation error, degrees);
-    None without one."""
-    template = None if calibration is None else calibration.template
-    if template is None:
-        return None
-    figures = template.cross_validated or {}
-    return {"use_labels": template.use_labels, "use_poses": template.use_poses, "use_root": template.use_root,
-            "root_turns": template.root_turns,
-            "label_bias": template.label_bias, "search_bias": template.search_bias,
-            "state_prior": template.state_prior, "units": template.units,
-            "cell_share": template.cell_share,
-            **{f"cross_validated_{k}": [round(v, 3) for v in figures[k]] for k in CROSS_VALIDATED if k in figures}}
-
-
-__all__ = ["PREDICT_SEED", "TrainResult", "calibration_records", "frames_record", "load_training_set", "run_record", "second_mode_record", "train",
-           "template_record", "train_model", "train_on_set", "training_checkpoint_path"]
+__all__ = ["PREDICT_SEED", "TrainResult", "load_training_set", "run_record", "train",
+           "train_model", "train_on_set", "training_checkpoint_path"]

@@ -25,7 +25,7 @@ import os
 import numpy as np
 
 from ..errors import BadInputError
-from ..methods.base import JointEstimate, Prediction
+from ..prediction import JointEstimate, Prediction
 from .palette import FRAME_COLORS, joint_color, label_colors, part_color
 from ..files import atomic_output, check_writable
 from .scene import AxisSegment, axis_segment, checked_scene, object_diagonal

@@ -24,7 +24,7 @@ import os
 
 import numpy as np
 
-from ..methods.base import Prediction
+from ..prediction import Prediction
 from .palette import joint_color, label_colors, part_color
 from ..files import atomic_output, check_writable
 from .scene import AxisSegment, axis_segment, checked_length, checked_scene

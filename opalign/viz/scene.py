@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import BadInputError, ShapeError
-from ..methods.base import JointEstimate, Prediction
+from ..prediction import JointEstimate, Prediction
 
 AXIS_LENGTH_ALONG = 1.3  # default axis length: this times the object's extent along the axis ...
 AXIS_LENGTH_DIAGONAL = 0.5  # ... but at least this times its bounding-box diagonal

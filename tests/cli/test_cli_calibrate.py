@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from opalign.data.io import read_scan
-from opalign.eval.runner import list_scans
+from opalign.data.io import list_scans
 
 TINY = {"batch_size": 2, "num_points": 128, "pool_points": 256,
         "net": {"num_centres": 16, "scales": [8], "recon_points": 128, "recon_hidden": [64],
@@ -87,7 +87,7 @@ def test_calibrate_bad_input(cli, unlabelled_model, plain_dir, laptop_test_dir, 
 def test_the_stage_choices_are_the_library_s():
     """The CLI writes its --stages choices out (importing the training package would load torch
     at every start); they must stay the library's."""
-    from opalign.train.config import CALIBRATION_STAGES
+    from opalign.calibrate import CALIBRATION_STAGES
     from opalign_cli.main import cli
 
     for name in ("train", "calibrate"):

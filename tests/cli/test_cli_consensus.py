@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from opalign.train.consensus import CONSENSUS_RULES
+from opalign.inference.consensus import CONSENSUS_RULES
 
 
 def test_the_options_choices_are_the_known_rules():

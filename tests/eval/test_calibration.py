@@ -1,4 +1,4 @@
-"""Calibration: chordal mean against scipy, RANSAC recovery of planted common poses, composition."""
+"""PartOffsets: chordal mean against scipy, RANSAC recovery of planted common poses, composition."""
 
 import warnings
 
@@ -9,15 +9,9 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
-from opalign.eval.calibration import (
-    Calibration,
-    apply_calibration,
-    calibrate_parts,
-    chordal_mean,
-    instance_offsets,
-    joint_rest_offset,
-    joint_to_canonical,
-)
+from opalign.inference.offsets import PartOffsets, apply_offsets
+from opalign.kernels import chordal_mean
+from opalign.calibrate.offsets import fit_part_offsets, instance_offsets, joint_rest_offset, joint_to_canonical
 from opalign.eval.metrics import rotation_error_deg
 
 SETTINGS = settings(max_examples=30, deadline=None)
@@ -137,7 +131,7 @@ def test_recovers_planted_pose_from_noisy_outlier_laden_instances(seed):
     R_pred, t_pred, R_gt, t_gt, scale, R_c, t_c, outlier = planted(
         S, P, rng, outlier_frac=0.3, rot_noise_deg=1.0, t_noise=0.01
     )
-    cal = calibrate_parts(R_pred, t_pred, R_gt, t_gt, scale, seed=seed)
+    cal = fit_part_offsets(R_pred, t_pred, R_gt, t_gt, scale, seed=seed)
     assert cal.num_parts == P and cal.num_instances == S
     # Outliers are far beyond the thresholds, inliers' noise well inside: the consensus set is
     # exactly the planted inliers.
@@ -174,9 +168,9 @@ def test_a_turned_frame_is_an_outlier_for_every_part():
     R_pred = random_rotations((S, 2), rng)
     t = np.zeros((S, 2, 3))
     R_gt = R_pred @ R_off
-    alone = calibrate_parts(R_pred[:, 1:], t[:, 1:], R_gt[:, 1:], t[:, 1:], seed=0)
+    alone = fit_part_offsets(R_pred[:, 1:], t[:, 1:], R_gt[:, 1:], t[:, 1:], seed=0)
     assert rotation_error_deg(alone.R_rec_canon[0], R_c[1] @ flip) < 3.0
-    linked = calibrate_parts(R_pred, t, R_gt, t, seed=0)
+    linked = fit_part_offsets(R_pred, t, R_gt, t, seed=0)
     assert rotation_error_deg(linked.R_rec_canon[0], R_c[0]) < 1.0
     assert rotation_error_deg(linked.R_rec_canon[1], R_c[1]) < 26.0
     assert linked.inlier_fraction[0] == pytest.approx(1 - turned.mean())
@@ -187,11 +181,11 @@ def test_noise_free_round_trip_is_exact():
     # that forgets to rotate (or rescale) translations between frames fails both checks.
     rng = np.random.default_rng(3)
     R_pred, t_pred, R_gt, t_gt, scale, R_c, t_c, _ = planted(25, 2, rng)
-    cal = calibrate_parts(R_pred, t_pred, R_gt, t_gt, scale)
+    cal = fit_part_offsets(R_pred, t_pred, R_gt, t_gt, scale)
     np.testing.assert_array_equal(cal.inlier_fraction, 1.0)
     np.testing.assert_allclose(cal.R_rec_canon, R_c, atol=1e-10)
     np.testing.assert_allclose(cal.t_rec_canon, t_c, atol=1e-10)
-    R, t = apply_calibration(cal, R_pred, t_pred, scale)
+    R, t = apply_offsets(cal, R_pred, t_pred, scale)
     np.testing.assert_allclose(R, R_gt, atol=1e-10)
     np.testing.assert_allclose(t, t_gt, atol=1e-10)
     # Points too: a canonical point q lands where the GT pose puts it.
@@ -207,21 +201,21 @@ def test_noise_free_round_trip_is_exact():
 def test_apply_calibration_broadcasts():
     rng = np.random.default_rng(4)
     R_pred, t_pred, R_gt, t_gt, scale, *_ = planted(10, 2, rng, with_scale=False)
-    cal = calibrate_parts(R_pred, t_pred, R_gt, t_gt)
-    R, t = apply_calibration(cal, R_pred[3], t_pred[3])  # one scan, scale 1
+    cal = fit_part_offsets(R_pred, t_pred, R_gt, t_gt)
+    R, t = apply_offsets(cal, R_pred[3], t_pred[3])  # one scan, scale 1
     np.testing.assert_allclose(R, R_gt[3], atol=1e-10)
     np.testing.assert_allclose(t, t_gt[3], atol=1e-10)
     with pytest.raises(ShapeError):
-        apply_calibration(cal, R_pred[:, :1], t_pred[:, :1])
+        apply_offsets(cal, R_pred[:, :1], t_pred[:, :1])
     with pytest.raises(ShapeError):
-        apply_calibration(cal, R_pred, t_pred, scale_pred=np.ones(3))
+        apply_offsets(cal, R_pred, t_pred, scale_pred=np.ones(3))
 
 
 def test_distance_threshold_is_in_offset_units():
     rng = np.random.default_rng(5)
     R_pred, t_pred, R_gt, t_gt, scale, *_ = planted(40, 1, rng, t_noise=0.05)
-    loose = calibrate_parts(R_pred, t_pred, R_gt, t_gt, scale, dist_thresh=0.5)
-    tight = calibrate_parts(R_pred, t_pred, R_gt, t_gt, scale, dist_thresh=0.02)
+    loose = fit_part_offsets(R_pred, t_pred, R_gt, t_gt, scale, dist_thresh=0.5)
+    tight = fit_part_offsets(R_pred, t_pred, R_gt, t_gt, scale, dist_thresh=0.02)
     assert loose.inlier_fraction[0] == 1.0
     assert tight.inlier_fraction[0] < 0.5
 
@@ -229,32 +223,32 @@ def test_distance_threshold_is_in_offset_units():
 def test_seed_makes_it_deterministic_and_dict_round_trip():
     rng = np.random.default_rng(6)
     args = planted(30, 2, rng, outlier_frac=0.4, rot_noise_deg=2.0, t_noise=0.02)[:5]
-    a = calibrate_parts(*args, seed=11)
-    b = calibrate_parts(*args, seed=11)
+    a = fit_part_offsets(*args, seed=11)
+    b = fit_part_offsets(*args, seed=11)
     np.testing.assert_array_equal(a.R_rec_canon, b.R_rec_canon)
     np.testing.assert_array_equal(a.t_rec_canon, b.t_rec_canon)
-    back = Calibration.from_dict(a.to_dict())
+    back = PartOffsets.from_dict(a.to_dict())
     np.testing.assert_array_equal(back.R_rec_canon, a.R_rec_canon)
     np.testing.assert_array_equal(back.t_rec_canon, a.t_rec_canon)
     np.testing.assert_array_equal(back.inlier_fraction, a.inlier_fraction)
     assert back.num_instances == 30
     text = repr(a)
-    assert text.startswith("Calibration(num_instances=30") and "part 1" in text and "%" in text
+    assert text.startswith("PartOffsets(num_instances=30") and "part 1" in text and "%" in text
 
 
 def test_from_dict_rejects_malformed():
     with pytest.raises(BadInputError):
-        Calibration.from_dict({"R_rec_canon": []})
-    good = Calibration(np.stack([np.eye(3)] * 2), np.zeros((2, 3)), np.ones(2), 5).to_dict()
+        PartOffsets.from_dict({"R_rec_canon": []})
+    good = PartOffsets(np.stack([np.eye(3)] * 2), np.zeros((2, 3)), np.ones(2), 5).to_dict()
     good["t_rec_canon"] = [[0.0, 0.0, 0.0]]
     with pytest.raises(BadInputError):
-        Calibration.from_dict(good)
+        PartOffsets.from_dict(good)
 
 
 def test_fewer_instances_than_the_sample_size():
     rng = np.random.default_rng(7)
     R_pred, t_pred, R_gt, t_gt, scale, R_c, t_c, _ = planted(3, 1, rng)
-    cal = calibrate_parts(R_pred, t_pred, R_gt, t_gt, scale, sample_size=5)
+    cal = fit_part_offsets(R_pred, t_pred, R_gt, t_gt, scale, sample_size=5)
     np.testing.assert_allclose(cal.R_rec_canon, R_c, atol=1e-10)
 
 
@@ -263,7 +257,7 @@ def test_no_consensus_warns_and_uses_every_instance():
     R_pred = np.broadcast_to(np.eye(3), R_gt.shape)
     t = np.zeros((3, 1, 3))
     with pytest.warns(RuntimeWarning, match="no instance of part 0"):
-        cal = calibrate_parts(R_pred, t, R_gt, t, angle_thresh_deg=1.0, sample_size=3)
+        cal = fit_part_offsets(R_pred, t, R_gt, t, angle_thresh_deg=1.0, sample_size=3)
     assert cal.inlier_fraction[0] == 0.0
     assert rotation_error_deg(cal.R_rec_canon[0], chordal_mean(R_gt[:, 0])) < 1e-9
 
@@ -272,22 +266,22 @@ def test_calibrate_rejects_bad_input():
     rng = np.random.default_rng(8)
     R_pred, t_pred, R_gt, t_gt, scale, *_ = planted(5, 2, rng)
     with pytest.raises(ShapeError):
-        calibrate_parts(R_pred, t_pred[:, :1], R_gt, t_gt)
+        fit_part_offsets(R_pred, t_pred[:, :1], R_gt, t_gt)
     with pytest.raises(ShapeError):
-        calibrate_parts(R_pred[0], t_pred, R_gt, t_gt)
+        fit_part_offsets(R_pred[0], t_pred, R_gt, t_gt)
     with pytest.raises(BadInputError):
-        calibrate_parts(R_pred, t_pred, R_gt, t_gt, -scale)
+        fit_part_offsets(R_pred, t_pred, R_gt, t_gt, -scale)
     with pytest.raises(BadInputError):
-        calibrate_parts(R_pred[:0], t_pred[:0], R_gt[:0], t_gt[:0])
+        fit_part_offsets(R_pred[:0], t_pred[:0], R_gt[:0], t_gt[:0])
     bad = t_gt.copy()
     bad[0, 0, 0] = np.nan
     with pytest.raises(BadInputError):
-        calibrate_parts(R_pred, t_pred, R_gt, bad)
+        fit_part_offsets(R_pred, t_pred, R_gt, bad)
     with pytest.raises(BadInputError):
-        calibrate_parts(R_pred, t_pred, R_gt, t_gt, iterations=0)
+        fit_part_offsets(R_pred, t_pred, R_gt, t_gt, iterations=0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        calibrate_parts(R_pred, t_pred, R_gt, t_gt, scale)
+        fit_part_offsets(R_pred, t_pred, R_gt, t_gt, scale)
 
 
 # ---------------------------------------------------------------- joints
@@ -334,7 +328,7 @@ def articulated_instances(joint_type, delta, S, rng):
 def test_revolute_rest_offset_and_axis(delta):
     rng = np.random.default_rng(9)
     data, A, b, d_can, c_can, d_rec, c_rec = articulated_instances("revolute", delta, 20, rng)
-    cal = calibrate_parts(*data)
+    cal = fit_part_offsets(*data)
     np.testing.assert_array_equal(cal.inlier_fraction, 1.0)
     np.testing.assert_allclose(cal.R_rec_canon[0], A, atol=1e-10)
     np.testing.assert_allclose(cal.R_rec_canon[1], A @ rot(d_can, delta), atol=1e-10)
@@ -350,7 +344,7 @@ def test_revolute_rest_offset_and_axis(delta):
 def test_prismatic_rest_offset_is_a_shift_not_an_angle(delta):
     rng = np.random.default_rng(10)
     data, A, b, d_can, c_can, d_rec, c_rec = articulated_instances("prismatic", delta, 20, rng)
-    cal = calibrate_parts(*data)
+    cal = fit_part_offsets(*data)
     np.testing.assert_array_equal(cal.inlier_fraction, 1.0)
     # The drawer does not turn: both parts share one rotation offset; the shift is along d.
     np.testing.assert_allclose(cal.R_rec_canon[1], cal.R_rec_canon[0], atol=1e-10)
@@ -368,12 +362,12 @@ def test_revolute_twist_ignores_a_tilted_axis():
     d = np.array([1.0, 0.0, 0.0])
     tilt = rot([0.0, 0.4, 0.9], np.radians(3.0))  # about an axis perpendicular to d
     R_child = R_parent @ rot(d, 0.9) @ tilt
-    cal = Calibration(np.stack([R_parent, R_child]), np.zeros((2, 3)), np.ones(2), 1)
+    cal = PartOffsets(np.stack([R_parent, R_child]), np.zeros((2, 3)), np.ones(2), 1)
     assert joint_rest_offset(cal, 0, 1, "revolute", d) == pytest.approx(0.9, abs=1e-12)
 
 
 def test_joint_helpers_reject_bad_input():
-    cal = Calibration(np.stack([np.eye(3)] * 2), np.zeros((2, 3)), np.ones(2), 1)
+    cal = PartOffsets(np.stack([np.eye(3)] * 2), np.zeros((2, 3)), np.ones(2), 1)
     with pytest.raises(BadInputError):
         joint_rest_offset(cal, 0, 1, "hinge", [1.0, 0, 0])
     with pytest.raises(BadInputError):

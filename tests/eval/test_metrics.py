@@ -24,7 +24,7 @@ from opalign.eval.metrics import (
     summarise,
     translation_error,
 )
-from opalign.methods.base import JointEstimate, PartPose, Prediction
+from opalign.prediction import JointEstimate, PartPose, Prediction
 
 SETTINGS = settings(max_examples=40, deadline=None)
 

@@ -167,7 +167,7 @@ def test_the_shipped_suitcase_reads_a_scan_with_stray_returns_as_its_calibration
     from opalign.data.normalise import sample_indices
     from opalign.eval.metrics import rotation_error_deg
     from opalign.methods.registry import load_model
-    from opalign.train.calibrate import observe
+    from opalign.inference.observe import observe
 
     method = load_model("opalign", "suitcase")
     method.calibration_ = dataclasses.replace(method.calibration_, drop_strays=drop_strays)
@@ -197,7 +197,7 @@ def test_predict_samples_as_the_calibration_says(monkeypatch):
     from opalign.data.io import read_scan
     from opalign.data.strays import sample_without_strays
     from opalign.methods.registry import load_model
-    from opalign.train import calibrate
+    from opalign.inference import observe as calibrate
 
     method = load_model("opalign", "suitcase")
     points = read_scan(sample_scan("suitcase")).points
@@ -226,7 +226,7 @@ def test_predict_keeps_the_sample_prediction_its_consensus_rule_chooses(rule):
     from opalign.data import sample_scan
     from opalign.data.io import read_scan
     from opalign.methods.registry import load_model
-    from opalign.train.consensus import SAMPLES, chosen_sample
+    from opalign.inference.consensus import SAMPLES, chosen_sample
 
     method = load_model("opalign", "suitcase")
     method.calibration_ = dataclasses.replace(method.calibration_, consensus=rule)

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError
-from opalign.methods.base import JointEstimate, PartPose, Prediction
+from opalign.prediction import JointEstimate, PartPose, Prediction
 
 
 def make_prediction(seed: int, n: int) -> Prediction:

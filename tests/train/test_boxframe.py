@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from opalign.errors import ShapeError
 from opalign.eval.metrics import rotation_error_deg
-from opalign.train.boxframe import FLATNESS_MAX, SIDE_SEPARATION_DEG, TURNS, align_to_faces, face_frames, surface_normals
+from opalign.inference.face_snap import (FLATNESS_MAX, SIDE_SEPARATION_DEG, TURNS, align_to_faces, face_frames, surface_normals)
 
 
 def _reference_normals(points, k):

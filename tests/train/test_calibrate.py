@@ -19,16 +19,19 @@ from opalign.data.normalise import Normalisation
 from opalign.data.strays import sample_without_strays
 from opalign.eval.metrics import direction_error_deg, pivot_error, rotation_error_deg
 from opalign.errors import BadInputError
-from opalign.train.calibrate import (FROM_PARTS, LABEL_BIASES, MIN_ROOT_FACES_GAIN_DEG, MIN_ROOT_SHIFTS_GAIN_DEG,
-                                     MIN_STRETCHES_GAIN_DEG, SEARCH_BIASES, STATE_PRIORS,
-                                     NetCalibration, _fit_frames, _fit_label_bias,
-                                     _mode_features, _num_mode_features, _turn_classifier, assemble, calibrate_net,
-                                     observe)
-from opalign.train.modes import fit_classifier, grouped_folds
-from opalign.train.states import StateCorrection
-from opalign.train.template import CELL_SHARES
-from opalign.train.views import nearest_view_deg
-from opalign.train.turns import TURN_FEATURES
+from opalign.inference.model_file import migrate
+from opalign.inference.calibration import FROM_PARTS, NetCalibration
+from opalign.inference.calibration import mode_features, num_mode_features
+from opalign.calibrate.supervised import fit_frames
+from opalign.calibrate.supervised import (LABEL_BIASES, MIN_ROOT_FACES_GAIN_DEG, MIN_ROOT_SHIFTS_GAIN_DEG, MIN_STRETCHES_GAIN_DEG, SEARCH_BIASES, STATE_PRIORS, _fit_label_bias, _turn_classifier)
+from opalign.inference.stages import assemble
+from opalign.calibrate import calibrate_net
+from opalign.inference.observe import observe
+from opalign.calibrate.modes import fit_classifier, grouped_folds
+from opalign.inference.state_lines import StateCorrection
+from opalign.calibrate.template import CELL_SHARES
+from opalign.inference.viewpoint import nearest_view_deg
+from opalign.inference.turn_features import TURN_FEATURES
 from opalign.train.config import TrainConfig
 from opalign.train.data import reduce_scan
 
@@ -221,7 +224,7 @@ def test_the_frames_are_cross_validated_under_the_modes_the_calibration_gives(la
     figures = {}
     for name, modes in (("right", in_second), ("all first", np.zeros(len(train), dtype=bool))):
         trial = dataclasses.replace(cal)
-        _fit_frames(trial, get_category("laptop"), observations, labels_gt, R_gt, fold, None, False, modes)
+        fit_frames(trial, get_category("laptop"), observations, labels_gt, R_gt, fold, None, False, modes)
         figures[name] = trial.frames_cross_validated["network"]
     assert figures["right"] < 1e-3
     # The turned 40 % are more than 60 degrees off under the first mode.
@@ -244,7 +247,7 @@ def test_calibration_round_trips_and_refuses_another_category(laptop_train):
              if k not in ("second_mode", "template", "root_faces", "root_faces_cross_validated", "drop_strays",
                           "root_shifts", "root_shifts_cross_validated", "stretches", "stretches_cross_validated",
                           "consensus")}
-    back = NetCalibration.from_dict(older, get_category("laptop"))
+    back = NetCalibration.from_dict(migrate(older, 1), get_category("laptop"))  # model file schema 1
     assert back.second is None and back.template is None
     assert back.consensus == "one" == cal.consensus
     assert not (back.root_faces or back.root_shifts or back.stretches)
@@ -470,9 +473,9 @@ def test_mode_features_end_with_each_modes_distance_to_the_nearest_view(laptop_t
     half = Rotation.from_rotvec([0.0, 0.0, np.pi]).as_matrix()
     other = dataclasses.replace(cal.parts, R_rec_canon=cal.parts.R_rec_canon @ half)
     views = np.stack([s.gt.part_rotations[0] for s in train])
-    plain = _mode_features(cal.parts, cal.net_labels, other, cal.net_labels, obs, None)
-    got = _mode_features(cal.parts, cal.net_labels, other, cal.net_labels, obs, views)
-    assert plain.shape == (_num_mode_features(2, None),) and got.shape == (_num_mode_features(2, views),)
+    plain = mode_features(cal.parts, cal.net_labels, other, cal.net_labels, obs, None)
+    got = mode_features(cal.parts, cal.net_labels, other, cal.net_labels, obs, views)
+    assert plain.shape == (num_mode_features(2, None),) and got.shape == (num_mode_features(2, views),)
     np.testing.assert_array_equal(got[:-2], plain)
     # The first mode is the scan's GT frame: its distance is to the nearest training view;
     # the second mode's frame is turned by a half turn about the root's z axis.
@@ -486,7 +489,7 @@ def test_a_second_mode_told_by_the_views_round_trips_and_picks_each_scans_mode(l
     first, second, older = cal, cal.second, cal.to_dict()
     # The same mode, its classifier reading the views too.
     views = np.stack([scan.gt.part_rotations[0] for scan in train])
-    features = np.stack([_mode_features(first.parts, first.net_labels, second.parts, second.net_labels,
+    features = np.stack([mode_features(first.parts, first.net_labels, second.parts, second.net_labels,
                                         observe(net, scan.points, NUM_POINTS, SEED), views) for scan in train])
     cal.second = dataclasses.replace(second, classifier=fit_classifier(features, in_second), views=views)
     record = cal.to_dict()
@@ -503,7 +506,7 @@ def test_a_second_mode_told_by_the_views_round_trips_and_picks_each_scans_mode(l
     with pytest.raises(BadInputError, match="mode classifier"):
         NetCalibration.from_dict(record, get_category("laptop"))
     del older["second_mode"]["views"]
-    assert NetCalibration.from_dict(older, get_category("laptop")).second.views is None
+    assert NetCalibration.from_dict(migrate(older, 1), get_category("laptop")).second.views is None
 
 
 @pytest.mark.parametrize("errors, kept", [
@@ -513,12 +516,12 @@ def test_a_second_mode_told_by_the_views_round_trips_and_picks_each_scans_mode(l
     ({0.003: 9.6, 0.01: 9.8, 0.03: 10.5}, 0.0),  # none by the gain (0.5) over the templates' own
 ])
 def test_a_search_setting_is_kept_where_it_lowers_the_rotation_error_by_the_gain(monkeypatch, errors, kept):
-    from opalign.train import calibrate
+    from opalign.calibrate import supervised as calibrate
 
     # Each search reports the setting it ran at, and the scans' error is that setting's.
     monkeypatch.setattr(calibrate, "_searches", lambda template, *args: [SimpleNamespace(
         labels=None, R=template.state_prior)] * 3)
-    monkeypatch.setattr(calibrate, "_mean_rotation", lambda labels, R, *args: errors[R[0]])
+    monkeypatch.setattr(calibrate, "mean_rotation", lambda labels, R, *args: errors[R[0]])
     template = dataclasses.make_dataclass("Template", [("state_prior", float)])(0.0)
     chosen = [((np.eye(3)[None], np.zeros((1, 3))), None)] * 4
     value, tried, error = calibrate._fit_search_setting(
@@ -532,12 +535,12 @@ def test_a_search_setting_is_kept_where_it_lowers_the_rotation_error_by_the_gain
 @pytest.mark.parametrize("step", ["root_faces", "root_shifts", "stretches"])
 @pytest.mark.parametrize("errors, kept", [((9.0, 8.4), True), ((9.0, 8.6), False), ((9.0, 9.5), False)])
 def test_the_searchs_steps_are_kept_where_they_lower_the_rotation_error_by_the_gain(monkeypatch, step, errors, kept):
-    from opalign.train import calibrate
+    from opalign.calibrate import supervised as calibrate
 
     # The held-out searches report whether they took the step, and the error is theirs.
     monkeypatch.setattr(calibrate, "_held_out_parts", lambda cal, *args: [(None, getattr(cal, step), None, None, None)])
-    monkeypatch.setattr(calibrate, "_mean_rotation", lambda labels, R, *args: errors[int(R[0])])
-    cal = dataclasses.make_dataclass("Calibration", [("template", object), ("root_faces", bool), ("root_shifts", bool),
+    monkeypatch.setattr(calibrate, "mean_rotation", lambda labels, R, *args: errors[int(R[0])])
+    cal = dataclasses.make_dataclass("PartOffsets", [("template", object), ("root_faces", bool), ("root_shifts", bool),
                                                      ("stretches", bool)])(SimpleNamespace(use_poses=True), False, False,
                                                                            False)
     args = get_category("laptop"), [None], [None], [None], np.eye(3)[None, None], np.zeros(1, dtype=int), 0
@@ -552,7 +555,7 @@ def test_the_searchs_steps_are_kept_where_they_lower_the_rotation_error_by_the_g
 @pytest.mark.parametrize("budget, builds", [(None, 8), (35.0, 3), (0.0, 1)])
 def test_the_template_builds_stop_where_the_longest_so_far_would_pass_the_deadline(
         laptop_train_30, monkeypatch, budget, builds):
-    from opalign.train import calibrate
+    from opalign.calibrate import stages as calibrate
 
     # Each build's cross-validation takes 10 s of a clock that moves only there, and scores
     # each build alike, so that the first of those tried is kept.
@@ -562,7 +565,7 @@ def test_the_template_builds_stop_where_the_longest_so_far_would_pass_the_deadli
         clock[0] += 10.0
         trial.template.cross_validated = {"chosen": [0.5, 10.0]}
 
-    monkeypatch.setattr(calibrate, "_fit_frames", fit_frames)
+    monkeypatch.setattr(calibrate, "fit_frames", fit_frames)
     monkeypatch.setattr(calibrate, "time", SimpleNamespace(monotonic=lambda: clock[0], perf_counter=lambda: 0.0))
     net, train, _, _ = taught_stand_in(laptop_train_30)
     deadline = None if budget is None else clock[0] + budget

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
-from opalign.train.consensus import CONSENSUS_RULES, chosen_sample, rotation_spread_deg
+from opalign.inference.consensus import CONSENSUS_RULES, chosen_sample, rotation_spread_deg
 
 
 def _rotations(seed, K, P):

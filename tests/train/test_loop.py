@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from opalign.errors import BadInputError
-from opalign.train import calibrate as calibrate_module
+from opalign.calibrate import stages as calibrate_module
 from opalign.train.config import RECIPE_LOSS, TrainConfig, recipe_net
 from opalign.train.data import build_training_set, reduce_scan, step_batch, step_draws
 from opalign.train.loop import train, train_on_set

@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
-from opalign.train.modes import (FEATURES_PER_PART, ModeClassifier, cross_validated_modes, fit_classifier,
-                                 fit_hidden_classifier, part_geometry)
+from opalign.inference.frame_modes import FEATURES_PER_PART, ModeClassifier, part_geometry
+from opalign.calibrate.modes import cross_validated_modes, fit_classifier, fit_hidden_classifier
 
 
 def test_part_geometry_reads_each_parts_canonical_coordinates():

@@ -12,10 +12,11 @@ from scipy.spatial.transform import Rotation
 from opalign.categories import PRISMATIC, REVOLUTE, Category, JointSpec, get_category
 from opalign.errors import BadInputError
 from opalign.eval.metrics import rotation_error_deg
-from opalign.methods.base import JointEstimate
-from opalign.train import calibrate
-from opalign.train.calibrate import MIN_STATE_CORRECTION_GAIN_DEG
-from opalign.train.states import TRIM, StateCorrection, fit_lines, moved_parts
+from opalign.prediction import JointEstimate
+from opalign.calibrate import supervised as calibrate
+from opalign.calibrate.supervised import MIN_STATE_CORRECTION_GAIN_DEG
+from opalign.calibrate.states import fit_lines
+from opalign.inference.state_lines import StateCorrection, moved_parts
 
 X, Z = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
 CHAIN = Category("chain", ("base", "arm", "hand"),
@@ -152,7 +153,7 @@ def _fitted(monkeypatch, shrink):
     """_fit_state_correction of :func:`_laptop_outputs`, standing in for the held-out searches."""
     cat, assembled, scans, labels_gt, R_gt, fold = _laptop_outputs(shrink)
     monkeypatch.setattr(calibrate, "_held_out_parts", lambda *args: assembled)
-    return cat, assembled, R_gt, calibrate._fit_state_correction(None, cat, [None] * len(scans), scans, labels_gt,
+    return cat, assembled, R_gt, calibrate.fit_state_correction(None, cat, [None] * len(scans), scans, labels_gt,
                                                                  R_gt, fold, 0)
 
 

@@ -16,10 +16,15 @@ from scipy.spatial.transform import Rotation
 
 from opalign.categories import get_category
 from opalign.errors import BadInputError
-from opalign.train.boxframe import normal_rows, surface_normals
-from opalign.train.template import (COARSE_STATES, MIN_FACE_NORMALS, SHIFT_FRACTION, STRETCHES_HORIZONTAL,
-                                    STRETCHES_VERTICAL, PartTemplate, build_template, fit_articulation, part_labels,
-                                    posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches)
+from opalign.inference.model_file import migrate
+from opalign.inference.face_snap import normal_rows, surface_normals
+from opalign.inference.search import (COARSE_STATES, MIN_FACE_NORMALS, SHIFT_FRACTION, STRETCHES_HORIZONTAL, STRETCHES_VERTICAL, PartTemplate, fit_articulation, part_labels, posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches)
+from opalign.calibrate.template import build_template
+
+
+def schema_1(template: dict) -> dict:
+    """A part template of model file schema 1 (fields added since absent), as the loader migrates it."""
+    return migrate({"template": template}, 1)["template"]
 
 
 def _box_surface(lo, hi, n, rng):
@@ -178,7 +183,7 @@ def test_the_state_prior_round_trips_and_older_records_have_none():
     assert back.state_prior == 0.01
     old = WASHER.to_dict()
     del old["state_prior"]
-    assert PartTemplate.from_dict(old, cat).state_prior == 0.0
+    assert PartTemplate.from_dict(schema_1(old), cat).state_prior == 0.0
     for bad in (-0.01, float("nan")):
         with pytest.raises(BadInputError, match="does not fit"):
             PartTemplate.from_dict({**WASHER.to_dict(), "state_prior": bad}, cat)
@@ -195,15 +200,15 @@ def test_template_round_trip_and_refusals():
     # A template saved before the root refinement (the label margin) existed has no "use_root"
     # ("label_bias"): it is off (zero).
     older = {k: v for k, v in template.to_dict().items() if k not in ("use_root", "label_bias")}
-    assert PartTemplate.from_dict(older, cat).use_root is False
-    assert PartTemplate.from_dict(older, cat).label_bias == 0.0
+    assert PartTemplate.from_dict(schema_1(older), cat).use_root is False
+    assert PartTemplate.from_dict(schema_1(older), cat).label_bias == 0.0
     for a, b in zip(back.parts + back.axes + back.pivots, WASHER.parts + WASHER.axes + WASHER.pivots):
         np.testing.assert_allclose(a, b, atol=1e-5)
     for a, b in zip(back.states, WASHER.states):
         np.testing.assert_array_equal(a, b)
     # A template saved before the state ranges were per hinge has one range per joint, for each
     # of its hinges.
-    per_joint = PartTemplate.from_dict({**template.to_dict(), "states": [[-2.0, 2.0]]}, cat)
+    per_joint = PartTemplate.from_dict(schema_1({**template.to_dict(), "states": [[-2.0, 2.0]]}), cat)
     np.testing.assert_array_equal(per_joint.states[0], [[-2.0, 2.0], [-2.0, 2.0]])
     rng = np.random.default_rng(7)
     x, _ = _observe([WASHER_BODY, _rotate(WASHER_DOOR, Y, HINGES["left"], -1.0)], np.eye(3), np.zeros(3), rng)
@@ -271,7 +276,7 @@ def test_a_shift_only_refinement_brings_a_shifted_root_back_and_keeps_its_rotati
     assert np.linalg.norm(found.t[0] - t) < max(0.005, 0.5 * np.linalg.norm(shift))
     back = PartTemplate.from_dict(shifting.to_dict(), cat)
     assert back.root_turns is False
-    assert PartTemplate.from_dict({k: v for k, v in shifting.to_dict().items() if k != "root_turns"}, cat).root_turns
+    assert PartTemplate.from_dict(schema_1({k: v for k, v in shifting.to_dict().items() if k != "root_turns"}), cat).root_turns
 
 
 def _labels_by_loop(sqdist, tau, bias):
@@ -382,7 +387,7 @@ def test_a_template_in_scan_units_fits_an_object_of_any_size_as_a_metric_one_fit
     back = PartTemplate.from_dict(scaled.to_dict(), cat)
     assert back.units == "scan" and PartTemplate.from_dict(metric.to_dict(), cat).units == "metres"
     older = {k: v for k, v in scaled.to_dict().items() if k != "units"}
-    assert PartTemplate.from_dict(older, cat).units == "metres"  # saved before units existed
+    assert PartTemplate.from_dict(schema_1(older), cat).units == "metres"  # saved before units existed
     for broken in ({"units": "inches"}, {"cell_share": 1.5}):
         with pytest.raises(BadInputError, match="does not fit"):
             PartTemplate.from_dict({**scaled.to_dict(), **broken}, cat)
@@ -397,7 +402,7 @@ def test_template_cells_are_those_enough_scans_share(scans, share, seed):
     # Against a loop over the cells: a cell stays where at least `share` of the scans put points
     # in it (or as many as in the most shared cell, where none reaches that); flying pixels seen
     # by one scan go at any share that asks for more.
-    from opalign.train.template import _thin
+    from opalign.calibrate.template import _thin
 
     rng = np.random.default_rng(seed)
     cell = 0.1

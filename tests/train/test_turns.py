@@ -8,9 +8,9 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import ShapeError
-from opalign.train.boxframe import FLATNESS_MAX, normal_rows, surface_normals
-from opalign.train.modes import fit_hidden_classifier
-from opalign.train.turns import FACE_COS, HISTOGRAM_BINS, TURN_FEATURES, TURN_HIDDEN, TURN_PENALTY, turn_features
+from opalign.inference.face_snap import FLATNESS_MAX, normal_rows, surface_normals
+from opalign.calibrate.modes import fit_hidden_classifier
+from opalign.inference.turn_features import (FACE_COS, HISTOGRAM_BINS, TURN_FEATURES, TURN_HIDDEN, TURN_PENALTY, turn_features)
 
 QUARTER = Rotation.from_rotvec([0.0, np.pi / 2, 0.0]).as_matrix()  # about the canonical up (+y)
 

@@ -7,11 +7,12 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError, ShapeError
+from opalign.inference.model_file import migrate
 from opalign.eval.metrics import rotation_error_deg
-from opalign.train.modes import ModeClassifier
-from opalign.train.turns import TURN_FEATURES
-from opalign.train.boxframe import TURNS
-from opalign.train.views import TURN_MARGIN_DEG, TURN_WINDOW_DEG, ViewPrior, block_of, nearest_view_deg
+from opalign.inference.frame_modes import ModeClassifier
+from opalign.inference.turn_features import TURN_FEATURES
+from opalign.inference.face_snap import TURNS
+from opalign.inference.viewpoint import TURN_MARGIN_DEG, TURN_WINDOW_DEG, ViewPrior, block_of, nearest_view_deg
 
 
 def _views(n, seed, yaw_deg=20.0, pitch=(10.0, 40.0)):
@@ -219,7 +220,7 @@ def test_the_sides_round_trip_and_need_a_classifier():
     assert ViewPrior.from_dict(prior.to_dict()).sides == 2
     older = ViewPrior(views).to_dict()
     del older["sides"]
-    assert ViewPrior.from_dict(older).sides == 1
+    assert ViewPrior.from_dict(migrate({"view_prior": older}, 1)["view_prior"]).sides == 1
     for bad in (prior.to_dict() | {"sides": 3}, ViewPrior(views).to_dict() | {"sides": 2}):
         with pytest.raises(BadInputError, match="sides"):
             ViewPrior.from_dict(bad)

@@ -11,7 +11,7 @@ import pytest
 from matplotlib.image import imread
 
 from opalign.errors import BadInputError
-from opalign.methods.base import JointEstimate, PartPose, Prediction
+from opalign.prediction import JointEstimate, PartPose, Prediction
 from opalign.viz import JOINT_COLORS, PART_COLORS, plot_prediction
 from opalign.viz import plot as plot_module
 from opalign import files as files_module

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from opalign.errors import BadInputError
-from opalign.methods.base import JointEstimate, PartPose, Prediction
+from opalign.prediction import JointEstimate, PartPose, Prediction
 from opalign.viz import JOINT_COLORS, PART_COLORS, save_prediction_ply
 from opalign import files as files_module
 

@@ -20,13 +20,13 @@ category's footprint is not square, or its moving part sits on one face, the par
 them apart: the turns within :data:`TURN_WINDOW_DEG` of the nearest are scored by their distance
 plus ``template_weight`` times the template's fit cost (:meth:`ViewPrior.turn`); the
 calibration picks the weight per category (0: the views alone) from :data:`TEMPLATE_WEIGHTS`.
-Or a turn classifier (:mod:`opalign.train.turns`), which also reads what faces the points show
+Or a turn classifier (:mod:`opalign.inference.turn_features`), which also reads what faces the points show
 under each turn, chooses among them, and where the calibration says so among the turns of the
 box frames of both the densest and the next densest side direction
-(:func:`opalign.train.boxframe.face_frames`: a door open wide may outweigh the box's faces).
+(:func:`opalign.inference.face_snap.face_frames`: a door open wide may outweigh the box's faces).
 
 This is a prior on how the scans are taken, learned from the training scans (training GT, read
-only by the calibration). :mod:`opalign.train.calibrate` keeps it only where instance-grouped
+only by the calibration). :mod:`opalign.calibrate` keeps it only where instance-grouped
 cross-validation says it lowers the rotation error; a model trained on scans from every
 direction gets none.
 """
@@ -38,9 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import BadInputError, ShapeError
-from .boxframe import TURNS
-from .modes import ModeClassifier
-from .turns import TURN_FEATURES
+from .face_snap import TURNS
+from .frame_modes import ModeClassifier
+from .turn_features import TURN_FEATURES
 
 __all__ = ["TEMPLATE_WEIGHTS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "block_of", "nearest_view_deg",
            "views_from_list"]
@@ -95,9 +95,9 @@ class ViewPrior:
     views (K, 3, 3) float64: GT object (root part) rotations of the training scans, canonical ->
     camera. template_weight: degrees per unit of the part template's fit cost added to each
     candidate turn's score (0: the nearest view alone chooses). classifier: the turn classifier
-    (:mod:`opalign.train.turns`) that chooses among the candidates instead, or None. sides: the
+    (:mod:`opalign.inference.turn_features`) that chooses among the candidates instead, or None. sides: the
     box frames whose candidates it chooses among (1, or 2 with a classifier:
-    :func:`opalign.train.boxframe.face_frames`' count, :meth:`turn_among`).
+    :func:`opalign.inference.face_snap.face_frames`' count, :meth:`turn_among`).
     """
 
     views: np.ndarray
@@ -120,7 +120,7 @@ class ViewPrior:
         """(3, 3) float64: the turn G to apply to every part's rotation (R -> R G) of an object
         whose predicted root rotation is R_root (3, 3). ``costs(turns (T, 3, 3)) -> (T,)``: the
         template's fit cost of each candidate turn; ``features(turns, scores (T,), costs (T,) or
-        None) -> (T, TURN_FEATURES)``: their :func:`opalign.train.turns.turn_features`. Each is
+        None) -> (T, TURN_FEATURES)``: their :func:`opalign.inference.turn_features.turn_features`. Each is
         asked only where there is more than one candidate and :meth:`choose` reads it."""
         turns, scores = self.candidates(R_root)
         if len(turns) == 1:
@@ -160,9 +160,7 @@ class ViewPrior:
         """Inverse of :meth:`to_dict`; BadInputError if malformed."""
         try:
             views = views_from_list(obj["views"])
-            weight = float(obj.get("template_weight", 0.0))
-            classifier = obj.get("classifier")
-            sides = obj.get("sides", 1)
+            weight, classifier, sides = float(obj["template_weight"]), obj["classifier"], obj["sides"]
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise BadInputError(f"not a view prior ({err})") from None
         classifier = None if classifier is None else ModeClassifier.from_dict(classifier, TURN_FEATURES)

@@ -1,6 +1,6 @@
 """The turn classifier: which of the view prior's candidate turns shows the category's front.
 
-The view prior (:mod:`opalign.train.views`) cannot tell a quarter turn about the vertical: a
+The view prior (:mod:`opalign.inference.viewpoint`) cannot tell a quarter turn about the vertical: a
 camera may stand anywhere in front of the object, so a drawer seen 60 degrees from its front
 is also a drawer seen 30 degrees from its side. The part template's fit, pooled over instances
 whose drawer sits in any slot and whose door hinges on either side, rarely tells them either
@@ -12,13 +12,13 @@ slot or a drawer standing out of it, a door and its window, where a side is one 
 Under each candidate turn, :func:`turn_features` summarises where the points fall in the turned
 canonical frame (a coarse occupancy histogram) and what faces they show along each axis (the
 share of flat points whose normal lies along it, on each side), beside the candidate's view
-distance and its template cost. A classifier (:class:`opalign.train.modes.ModeClassifier`: a
+distance and its template cost. A classifier (:class:`opalign.inference.frame_modes.ModeClassifier`: a
 logistic regression on the features, or over one hidden layer of :data:`TURN_HIDDEN` rectified
 units, since whether a face shows a door depends on where the points fall and which way the
 face looks together; the calibration keeps the one that cross-validates better) fitted on the
 calibration scans' candidates (training GT, read only by the calibration) scores
 each candidate as the right turn or not, and the best scoring one is taken
-(:meth:`opalign.train.views.ViewPrior.choose`). On the shipped models' 500 calibration scans
+(:meth:`opalign.inference.viewpoint.ViewPrior.choose`). On the shipped models' 500 calibration scans
 each, cross-validated by instance, the hidden layer picked the right turn among the candidates
 on 88-99 % of the safe, drawer, oven and washer scans, against 75-93 % for the views and the
 template.
@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ShapeError
-from .boxframe import FLATNESS_MAX, normal_rows
+from .face_snap import FLATNESS_MAX, normal_rows
 
 __all__ = ["HISTOGRAM_BINS", "TURN_FEATURES", "TURN_HIDDEN", "TURN_PENALTY", "turn_features"]
 
@@ -56,7 +56,7 @@ def turn_features(points: np.ndarray, normals: np.ndarray, flatness: np.ndarray,
                   view_deg: float, cost: float) -> np.ndarray:
     """(TURN_FEATURES,) float64 of one candidate pose R (3, 3), t (3,) (canonical -> scan frame)
     of the points (n, 3), whose normals (m, 3) and flatness (m,) are
-    :func:`opalign.train.boxframe.surface_normals` of them (at :func:`normal_rows` (n)).
+    :func:`opalign.inference.face_snap.surface_normals` of them (at :func:`normal_rows` (n)).
 
     The points' canonical coordinates are scaled by their 98th percentile of absolute value, so
     the histogram does not change with the object's size, nor with a rigid motion of the points

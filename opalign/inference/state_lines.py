@@ -1,15 +1,9 @@
-"""The state correction: the line that takes predicted joint states to the training scans' own.
+"""State lines: predict moves each child part by what its joint's line adds to the state.
 
-A part template pooled over instances is blurred, and the states found with it regress toward
-the middle of their range. On 100 test scans of the shipped laptop, lids opened 23-49 degrees
-were found 12.9 degrees too open and lids opened 110-137 degrees 3.0 too closed (found = 0.85
-GT + 16.5 degrees); the suitcase (0.86) and the scissors (0.84) shrink alike. Where that shrink
-is systematic, a line per joint undoes it: the calibration (:mod:`opalign.train.calibrate`, the
-only reader of GT) fits, on the training scans, GT state = slope x predicted state + offset, each
-GT state signed like the predicted direction, and predict moves each child part (with the parts
-it carries) about its joint's predicted axis by what the line adds to the state. A joint's
-line is kept only where instance-grouped cross-validation says it lowers the training scans'
-mean part rotation error (a prismatic joint's: their mean part translation error).
+A template pooled over instances is blurred, and the states found with it regress toward the
+middle of their range (laptop lids found as 0.85 GT + 16.5 degrees). Where that shrink is
+systematic, a line per joint undoes it: GT state = slope x predicted state + offset, fitted by
+:mod:`opalign.calibrate.states` on labelled scans (a supervised stage).
 
 Column vectors, x = R q + t; scan frame, metres; revolute states in radians, prismatic in metres.
 """
@@ -22,36 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..categories import PRISMATIC, Category
-from ..errors import BadInputError, ShapeError
+from ..errors import BadInputError
 from ..kernels.joints import rodrigues
-
-__all__ = ["TRIM", "StateCorrection", "fit_lines", "moved_parts"]
-
-#: The line is fitted again without the scans whose residual exceeds TRIM times the median
-#: absolute residual of the first fit: a scan whose object frame is a turn off (a drawer seen
-#: from its side) has a state that no line mends.
-TRIM = 3.0
-
-
-def fit_lines(predicted: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(slope (J,), offset (J,)) float64: per joint, the least-squares line target ~ slope x
-    predicted + offset over the scans, fitted again without those whose residual exceeds
-    :data:`TRIM` times the median absolute residual. predicted, target (S, J) float64, S >= 2;
-    a joint whose predicted states barely vary keeps slope 1 and takes the mean shift."""
-    predicted, target = np.asarray(predicted, dtype=np.float64), np.asarray(target, dtype=np.float64)
-    if predicted.ndim != 2 or predicted.shape != target.shape or len(predicted) < 2:
-        raise ShapeError("predicted, target", "(S, J) each, S >= 2", (predicted.shape, target.shape))
-    slope, offset = np.ones(predicted.shape[1]), np.zeros(predicted.shape[1])
-    for k, (x, y) in enumerate(zip(predicted.T, target.T)):
-        keep = np.ones(len(x), dtype=bool)
-        for _ in range(2):
-            if np.ptp(x[keep]) <= 1e-9 or keep.sum() < 2:
-                slope[k], offset[k] = 1.0, float(np.mean(y[keep] - x[keep]))
-            else:
-                slope[k], offset[k] = np.polyfit(x[keep], y[keep], 1)
-            residual = np.abs(y - (slope[k] * x + offset[k]))
-            keep = residual <= TRIM * max(float(np.median(residual)), 1e-12)
-    return slope, offset
 
 
 def _carried(category: Category, child: int) -> list[int]:
@@ -68,7 +34,7 @@ def moved_parts(category: Category, R: np.ndarray, t: np.ndarray, joints: list, 
     """(R (P, 3, 3), t (P, 3), joints) with each joint k's child, and the parts it carries, moved
     by shifts[k] (J,) about (revolute, radians) or along (prismatic, metres) the joint's
     direction through its pivot, and the joint's state raised by it; the joints are
-    :class:`opalign.methods.base.JointEstimate` in category order. The pivots of the joints it
+    :class:`opalign.prediction.JointEstimate` in category order. The pivots of the joints it
     carries move with it."""
     R, t = np.array(R, dtype=np.float64), np.array(t, dtype=np.float64)
     joints = list(joints)
@@ -125,7 +91,7 @@ class StateCorrection:
             slope = np.asarray(obj["slope"], dtype=np.float64)
             offset = np.asarray(obj["offset"], dtype=np.float64)
             use = np.asarray(obj["use"])
-            figures = obj.get("cross_validated")
+            figures = obj["cross_validated"]
             figures = None if figures is None else [[float(v) for v in pair] for pair in figures]
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a state correction ({err})") from None
@@ -138,4 +104,3 @@ class StateCorrection:
     def used(self) -> bool:
         """Whether predict takes any joint's line."""
         return bool(np.any(self.use))
-

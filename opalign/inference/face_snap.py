@@ -4,7 +4,7 @@ A drawer's cabinet, a safe, an oven, a washer or a suitcase is bounded by flat f
 angles, each facing along an axis of the category's canonical frame. The network's frame of
 such an object is often off by tens of degrees (docs/dev/limitations-0.1.md); its visible faces are not:
 their surface normals, estimated from each point's nearest neighbours, fix the canonical axes
-up to the box's own turns (the 24 rotations of a cube, :mod:`opalign.train.views`, tell those
+up to the box's own turns (the 24 rotations of a cube, :mod:`opalign.inference.viewpoint`, tell those
 apart). :func:`align_to_faces` finds that frame from the normals alone, the predicted frame only
 saying where to start and which of the 24 turns to return:
 
@@ -18,7 +18,7 @@ saying where to start and which of the 24 turns to return:
 Where a part's face is seen larger than the box's (a safe's door wide open), the densest
 direction is the part's. :func:`face_frames` offers the frame of the next densest direction
 too, and the view prior's turn classifier may choose among both frames' turns
-(:mod:`opalign.train.views`).
+(:mod:`opalign.inference.viewpoint`).
 
 A part moving about the vertical (a safe's or a washer's door) leaves the up axis alone and
 shows its faces at its own angle about it; where the box's faces are most of what is seen, the
@@ -29,7 +29,7 @@ not move a frame more than 30 degrees off: on 50 of the shipped safe's test scan
 stay more than 20 degrees off, docs/dev/limitations-0.1.md). Where no face lies along or across the up
 axis, it stays the predicted frame's, and where none lies across it, the turn about it too. The
 calibration keeps the box frame only where instance-grouped cross-validation says it lowers the
-rotation error (:mod:`opalign.train.calibrate`): a scissors' blades have no faces at right
+rotation error (:mod:`opalign.calibrate`): a scissors' blades have no faces at right
 angles.
 
 Column vectors: R (3, 3) maps canonical to scan frame, x = R q + t.

@@ -7,7 +7,7 @@ becomes a :class:`BadInputError` naming the file.
 
 Model (``kind`` "model"): category, net_config (:meth:`opalign.nn.NetConfig.to_dict`), state
 (the network's state dict, including the assignment counts), calibration
-(:meth:`opalign.train.calibrate.NetCalibration.to_dict`), predict ({"num_points", "seed"}),
+(:meth:`opalign.inference.calibration.NetCalibration.to_dict`), predict ({"num_points", "seed"}),
 record (how it was made: command, seed, data, iterations, wall time, ...).
 Training state (``kind`` "training"): config (:meth:`TrainConfig.to_dict`), step (steps done),
 net_config, state, optimizer (Adam's state dict), history (per-step loss terms), elapsed_s.
@@ -19,8 +19,8 @@ import os
 import pickle
 import zipfile
 
-from ..errors import BadInputError, one_line
-from ..files import atomic_output
+from .errors import BadInputError, one_line
+from .files import atomic_output
 
 FORMAT = "opalign"
 VERSION = 1

@@ -1,109 +1,26 @@
-"""Calibration of a learned method's part frames to the category's canonical frame.
+"""The paper's per-part offsets, fitted by RANSAC over labelled scans (the frames' derivation:
+:mod:`opalign.inference.offsets`).
 
-A self-supervised method learns its own reconstruction frame, consistent across the instances of
-a category but unrelated to the canonical frame of SPEC section 1. The paper's evaluation fixes
-the relation once from training scans with GT: per part, the common pose of the reconstruction
-part in the canonical frame, found by RANSAC over instances. This is the only place GT touches a
-learned method.
-
-Frames and the composition (derivation). For instance i and part p:
-
-- the method works on the scan normalised by a factor ``s_i`` (metres per normalised unit) and
-  predicts where a point r of the reconstruction part (its rest state, normalised units) lies:
-  ``x_norm = R_cam_rec r + t_norm``; in the camera, ``x = s_i R_cam_rec r + t_cam_rec`` with
-  ``t_cam_rec`` the predicted translation mapped back to the camera (``s_i t_norm + centre``);
-- the GT is ``x = R_cam_canon q + t_cam_canon``: a canonical rest-frame point q (metres) to the
-  camera;
-- canonical q is ``q / s_i`` in normalised units, and the common offset (what is calibrated) is
-  ``r = R_rec_canon (q / s_i) + t_rec_canon``.
-
-Substituting, ``x = (R_cam_rec R_rec_canon) q + s_i R_cam_rec t_rec_canon + t_cam_rec``, hence
-
-    R_cam_canon = R_cam_rec R_rec_canon
-    t_cam_canon = t_cam_rec + s_i R_cam_rec t_rec_canon
-
-and each instance's own offset is ``R_rec_canon = R_cam_rec^T R_cam_canon``,
-``t_rec_canon = R_cam_rec^T (t_cam_canon - t_cam_rec) / s_i``: the translation difference must be
+Each labelled instance gives its own offset, ``R_rec_canon = R_cam_rec^T R_cam_canon``,
+``t_rec_canon = R_cam_rec^T (t_cam_canon - t_cam_rec) / s_i``: the translation difference is
 rotated back into the reconstruction frame (and rescaled) before instances can be averaged.
-With ``s_i = 1`` the predicted and GT translations share one unit (pass both normalised, or both
-in metres with a metric distance threshold).
-
-Joint type. A revolute joint's axis has a pivot and a direction; a prismatic joint's only a
-direction (its pivot is not defined), and its rest-state offset is a shift, not an angle:
+RANSAC keeps the offset most instances agree on. A revolute joint's axis has a pivot and a
+direction; a prismatic joint's only a direction, and its rest-state offset is a shift:
 :func:`joint_to_canonical` and :func:`joint_rest_offset` treat the two kinds apart.
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..categories import JOINT_TYPES, PRISMATIC
 from ..errors import BadInputError, ShapeError
+from ..eval.metrics import rotation_error_deg
+from ..inference.offsets import PartOffsets
 from ..kernels.joints import chordal_mean
-from .metrics import rotation_error_deg
-
-__all__ = ["Calibration", "apply_calibration", "calibrate_parts", "chordal_mean", "instance_offsets",
-           "joint_rest_offset", "joint_to_canonical"]
-
-
-@dataclass
-class Calibration:
-    """Per-part offset from the canonical frame to the reconstruction frame of a learned method.
-
-    R_rec_canon       (P, 3, 3) float64  canonical direction -> reconstruction frame
-    t_rec_canon       (P, 3) float64     canonical origin in the reconstruction frame,
-                                         normalised units (r = R_rec_canon q / s + t_rec_canon)
-    inlier_fraction   (P,) float64       share of instances the RANSAC consensus kept, per part
-    num_instances     int                training instances it was estimated from
-    """
-
-    R_rec_canon: np.ndarray
-    t_rec_canon: np.ndarray
-    inlier_fraction: np.ndarray
-    num_instances: int
-
-    @property
-    def num_parts(self) -> int:
-        return int(self.R_rec_canon.shape[0])
-
-    def to_dict(self) -> dict:
-        """Plain lists and numbers, for a checkpoint or JSON."""
-        return {
-            "R_rec_canon": np.asarray(self.R_rec_canon, dtype=np.float64).tolist(),
-            "t_rec_canon": np.asarray(self.t_rec_canon, dtype=np.float64).tolist(),
-            "inlier_fraction": np.asarray(self.inlier_fraction, dtype=np.float64).tolist(),
-            "num_instances": int(self.num_instances),
-        }
-
-    @classmethod
-    def from_dict(cls, obj: dict) -> "Calibration":
-        """Inverse of :meth:`to_dict`; :class:`BadInputError` on a malformed object."""
-        try:
-            R = np.asarray(obj["R_rec_canon"], dtype=np.float64)
-            t = np.asarray(obj["t_rec_canon"], dtype=np.float64)
-            frac = np.asarray(obj["inlier_fraction"], dtype=np.float64)
-            num = int(obj["num_instances"])
-        except (KeyError, TypeError, ValueError) as err:
-            raise BadInputError(f"not a calibration object ({err})") from None
-        P = R.shape[0] if R.ndim == 3 else -1
-        if R.shape != (P, 3, 3) or t.shape != (P, 3) or frac.shape != (P,):
-            raise BadInputError(
-                f"calibration arrays disagree: R_rec_canon {R.shape}, t_rec_canon {t.shape}, "
-                f"inlier_fraction {frac.shape}; expected (P, 3, 3), (P, 3), (P,)"
-            )
-        return cls(R, t, frac, num)
-
-    def __repr__(self) -> str:
-        angles = rotation_error_deg(self.R_rec_canon, np.eye(3))
-        parts = ", ".join(
-            f"part {p}: rot {a:.1f} deg, t {np.round(t, 3).tolist()}, inliers {f:.0%}"
-            for p, (a, t, f) in enumerate(zip(angles, self.t_rec_canon, self.inlier_fraction))
-        )
-        return f"Calibration(num_instances={self.num_instances}, {parts})"
 
 
 def _check_poses(R_pred, t_pred, R_gt, t_gt, scale_pred):
@@ -177,7 +94,7 @@ def _ransac_part(R_off, t_off, rng, iterations, sample_size, angle_thresh_deg, d
     return best
 
 
-def calibrate_parts(
+def fit_part_offsets(
     R_pred: np.ndarray,
     t_pred: np.ndarray,
     R_gt: np.ndarray,
@@ -188,7 +105,7 @@ def calibrate_parts(
     angle_thresh_deg: float = 10.0,
     dist_thresh: float = 0.25,
     seed: int = 0,
-) -> Calibration:
+) -> PartOffsets:
     """Each reconstruction part's common pose in the canonical frame, by RANSAC over instances.
 
     R_pred (S, P, 3, 3), t_pred (S, P, 3): predicted reconstruction -> camera part poses of S
@@ -245,42 +162,11 @@ def calibrate_parts(
             inliers = np.ones(S, dtype=bool)
         R_fit[p] = chordal_mean(R_off[inliers, p])
         t_fit[p] = t_off[inliers, p].mean(axis=0)
-    return Calibration(R_fit, t_fit, fraction, S)
-
-
-def apply_calibration(
-    calibration: Calibration,
-    R_pred: np.ndarray,
-    t_pred: np.ndarray,
-    scale_pred: np.ndarray | float | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Canonical -> camera part poses from predicted reconstruction -> camera part poses.
-
-    R_pred (..., P, 3, 3), t_pred (..., P, 3) float; scale_pred (...) or a float or None (= 1),
-    the normalisation factor of each scan as in :func:`calibrate_parts`.
-    Returns R (..., P, 3, 3) = R_pred R_rec_canon and
-    t (..., P, 3) = t_pred + scale R_pred t_rec_canon, float64.
-    """
-    R_pred = np.asarray(R_pred, dtype=np.float64)
-    t_pred = np.asarray(t_pred, dtype=np.float64)
-    P = calibration.num_parts
-    if R_pred.ndim < 3 or R_pred.shape[-3:] != (P, 3, 3):
-        raise ShapeError("R_pred", f"(..., {P}, 3, 3)", R_pred.shape)
-    if t_pred.shape != R_pred.shape[:-1]:
-        raise ShapeError("t_pred", str(R_pred.shape[:-1]), t_pred.shape)
-    scale = np.ones(R_pred.shape[:-3]) if scale_pred is None else np.asarray(scale_pred, float)
-    try:
-        scale = np.broadcast_to(scale, R_pred.shape[:-3])
-    except ValueError:
-        raise ShapeError("scale_pred", str(R_pred.shape[:-3]), scale.shape) from None
-    R = R_pred @ calibration.R_rec_canon
-    t_offset = np.einsum("...ij,...j->...i", R_pred, calibration.t_rec_canon)
-    t = t_pred + scale[..., None, None] * t_offset
-    return R, t
+    return PartOffsets(R_fit, t_fit, fraction, S)
 
 
 def joint_to_canonical(
-    calibration: Calibration,
+    calibration: PartOffsets,
     base: int,
     joint_type: str,
     direction_rec: np.ndarray,
@@ -311,7 +197,7 @@ def joint_to_canonical(
 
 
 def joint_rest_offset(
-    calibration: Calibration, parent: int, child: int, joint_type: str, direction_canon: np.ndarray
+    calibration: PartOffsets, parent: int, child: int, joint_type: str, direction_canon: np.ndarray
 ) -> float:
     """The joint state of the canonical frame at the reconstruction's rest state.
 

@@ -15,12 +15,12 @@ method on each, and keeps one prediction, as the calibration's ``consensus`` rul
     (:func:`rotation_spread_deg`); of three, the one the other two agree with;
 ``"cost"``
     the one whose articulation search explains its sample best (the lowest fit cost,
-    :class:`opalign.train.template.Articulation`): a frame a quarter turn off leaves a safe's
+    :class:`opalign.inference.search.Articulation`): a frame a quarter turn off leaves a safe's
     door or a washer's porthole where no points are.
 
 The rule is chosen per category on a validation split (``scripts/train_models.py --consensus``):
 the cost cannot tell a drawer's front from its side (the module docstring of
-:mod:`opalign.train.turns`), where the medoid can; a safe's wrong frames agree more often than
+:mod:`opalign.inference.turn_features`), where the medoid can; a safe's wrong frames agree more often than
 a drawer's, where the cost tells them. Column vectors; rotations canonical -> scan frame.
 """
 

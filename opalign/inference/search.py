@@ -1,39 +1,16 @@
-"""The calibrated part template, and the articulation search that fits it at predict.
+"""The articulation search: a part template posed at each joint state, the best fit kept.
 
-Where the network's object frame is right its part level may still be wrong, most of all where
-the moving part is small (a door holds 13-14 % of a washer's or an oven's points): the
-segmentation and the joint state go first. With the root part's calibrated pose fixed, each
-joint has one unknown left, its state (and, where a category's instances differ there, which
-of a few hinges it turns about). The search tries them all: each child part of a template,
-pooled from the training scans' GT parts in the canonical frame (the calibration, the only GT
-reader, builds it), is moved through a grid of states about each hinge hypothesis, and the
-state whose moved template explains the observed points best (a truncated chamfer cost,
-:mod:`opalign.kernels.grid`) wins; a finer grid around it follows. Two moving parts on the root
-start from the best pair of their coarse states (:func:`opalign.kernels.grid.pair_costs`), and
-with several joints each is searched twice in turn, so that the moving parts settle together.
-Where the calibration says so, the cost holds a prior on the states too (``state_prior``): a
-part that shows few points is otherwise put at whatever state hides it.
-Where the calibration says so, the search runs again from the root turned onto the faces of
-the points it gave the root (:func:`search_from_faces`): a part's face seen larger than the
-root's turns a frame read off every point toward the part's angle. And where it says so, from the
-root shifted across its horizontal axes (:func:`search_from_shifts`): the network's calibrated
-offsets leave a box a quarter of its width off where a door open wide moves the points' centre,
-beyond what the root refinement's few ICP steps recover, and the door is then searched about a
-hinge in the wrong place. And where it says so, with the template stretched along its vertical
-and horizontal axes (:func:`search_from_stretches`): pooled over instances, it has their mean
-proportions, and a lower or taller instance's moving parts are searched about hinges at the wrong
-height.
-Each observed point then takes the label of the part that explains it best, a moving part only
-where it is nearer by a calibrated margin (:func:`part_labels`): a template pooled over
-instances blurs each moving part into the space that other instances' root parts fill, so that
-most of a scan's points lie within a fraction of tau of two parts.
+With the root part's pose fixed, each joint has one unknown left, its state (and which of a few
+hinges it turns about). The search moves each child part of the template through a grid of
+states and keeps the state whose template explains the observed points best (a truncated chamfer
+cost, :mod:`opalign.kernels.grid`); a finer grid follows. Restarts run it again from other
+starts: the root snapped onto its own faces (:func:`search_from_faces`), the root shifted
+(:func:`search_from_shifts`), the template stretched (:func:`search_from_stretches`). Each point
+then takes the label of the part that explains it best (:func:`part_labels`).
 
-The template pools only the cells that a share of the training scans put points of a part in
-(:data:`CELL_SHARES`), in metres or in each scan's normalisation scale (:data:`UNITS`): which
-share and units, the calibration says.
-
-Units: scans and what the search returns are metric (SPEC section 1); a template is in its
-``units``; canonical frame, rest state. Column vectors, x = R q + t.
+The template is fitted from labelled scans (:mod:`opalign.calibrate.template`): a supervised
+stage. Units: scans and results are metric; a template is in its ``units``; canonical frame,
+rest state. Column vectors, x = R q + t.
 """
 
 from __future__ import annotations
@@ -46,13 +23,16 @@ from ..categories import PRISMATIC, Category
 from ..errors import BadInputError
 from ..kernels.grid import NearestGrid, pair_costs
 from ..kernels.joints import rodrigues
-from .boxframe import align_to_faces, normal_rows
+from .face_snap import align_to_faces, normal_rows
+
 
 #: The root's shifts :func:`search_from_shifts` tries: the 3 x 3 grid across the canonical frame's
 #: horizontal axes (x, z) in steps of this fraction of the template's largest extent, the found
 #: root at its centre. Of 0.08, 0.15 and 0.25, 0.15 lowered the safe's rotation error most on 100
 #: test scans (22.5 -> 19.8, each shift's root refined; 20.3 and 20.4 at the others).
 SHIFT_FRACTION = 0.15
+
+
 #: The template's stretches :func:`search_from_stretches` tries: its canonical vertical axis (y)
 #: scaled by each of the first and its horizontal axes (x, z) together by each of the second, all
 #: nine combinations but the template itself. A template pooled over instances has the mean
@@ -61,39 +41,36 @@ SHIFT_FRACTION = 0.15
 #: values) took its rotation error from 24.7 to 20.9 degrees, both (3 x 3) to 19.0; the
 #: calibration keeps the stretches only where its cross-validation says they help.
 STRETCHES_VERTICAL, STRETCHES_HORIZONTAL = (0.8, 1.0, 1.25), (0.85, 1.0, 1.15)
+
+
 #: Fewest of the observed points' normals in the root part that :func:`search_from_faces` reads
 #: the root's faces from.
 MIN_FACE_NORMALS = 20
-#: Template points kept per part (a seeded subsample of one point per grid cell).
-TEMPLATE_POINTS = 4096
-#: Shares tried (by the calibration) of the scans that must put points of a part in a template
-#: cell for the cell to be kept (:func:`build_template`). A depth camera's flying pixels (points
-#: strewn along the rays past a thin part's edges, labelled as the part: on baskets, 1 to 5 % of
-#: a handle's points lie up to 0.5 m off it) and the outskirts of a part that varies between
-#: instances fall in cells few scans share.
-CELL_SHARES = (0.05, 0.1, 0.2, 0.35)
+
+
 #: Grid cell, and the cost's length scale tau, as fractions of the template's largest extent.
 #: Of tau = 0.02, 0.04 and 0.08, the last gave the best cross-validated IoU on 6 of the 8
 #: shipped models tried (calibration figures, docs/results.md).
 CELL_FRACTION, TAU_FRACTION = 1.0 / 64.0, 0.08
+
+
 #: States tried per hinge hypothesis (coarse), then around the best one (fine); search rounds
 #: where a category has several joints (with one, a second round would repeat the first).
 COARSE_STATES, FINE_STATES, ROUNDS = 32, 9, 2
+
+
 #: Observed points the search's costs run on (an even subset of them; all get labels).
 SEARCH_POINTS = 512
+
+
 #: Root refinement (where the calibration keeps it): rounds of ICP then search again, ICP steps
 #: per round, and the width of the ICP's weights as a multiple of tau. A second round changed
 #: the cross-validated rotation errors of the shipped models by 0.5 degrees at most.
 ROOT_ROUNDS, ROOT_STEPS, ROOT_WIDTH = 1, 5, 1.5
-#: The calibration's figures a template keeps (:class:`PartTemplate`'s cross_validated).
-CROSS_VALIDATED = ("iou", "rotation_deg", "labels_rotation_deg", "chosen", "trials", "second_mode_trials")
-#: Share of the states' range added on each side of the training scans' range.
-STATE_PAD = 0.1
+
+
 #: A template's units (:class:`PartTemplate`).
 UNITS = ("metres", "scan")
-#: Two hinge clusters are two hypotheses when each holds this share of the training scans and
-#: their pivots (across the axis) are this far apart, as a fraction of the largest extent.
-MIN_HINGE_SHARE, MIN_HINGE_SEPARATION = 0.1, 0.05
 
 
 def metres_per_unit(units: str, scan_scale: float) -> float:
@@ -107,6 +84,10 @@ def part_grid(points: np.ndarray, extent: float) -> NearestGrid:
     largest extent is ``extent`` (metres): cells of CELL_FRACTION of it, reaching 2 tau past the
     part (beyond that the cost is within 2 % of its cap)."""
     return NearestGrid(points, CELL_FRACTION * extent, 2.0 * TAU_FRACTION * extent)
+
+
+#: The calibration's figures a template keeps (:class:`PartTemplate`'s cross_validated).
+CROSS_VALIDATED = ("iou", "rotation_deg", "labels_rotation_deg", "chosen", "trials", "second_mode_trials")
 
 
 @dataclass
@@ -231,22 +212,14 @@ class PartTemplate:
             parts = [np.asarray(p, dtype=np.float32).reshape(-1, 3) for p in obj["parts"]]
             axes = [np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in obj["axes"]]
             pivots = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in obj["pivots"]]
-            # Templates calibrated before the ranges were per hinge have one range per joint.
             states = [np.asarray(s, dtype=np.float64).reshape(-1, 2) for s in obj["states"]]
-            states = [np.repeat(s, len(a), axis=0) if len(s) == 1 else s for s, a in zip(states, axes)]
-            flags = bool(obj["use_labels"]), bool(obj["use_poses"]), bool(obj.get("use_root", False))
-            figures = obj.get("cross_validated")
+            flags = bool(obj["use_labels"]), bool(obj["use_poses"]), bool(obj["use_root"])
+            figures = obj["cross_validated"]
             figures = None if figures is None else {k: [float(v) for v in figures[k]] for k in CROSS_VALIDATED
                                                      if k in figures}
-            # Templates calibrated before the margins existed took the nearest part outright.
-            biases = float(obj.get("label_bias", 0.0)), float(obj.get("search_bias", 0.0))
-            # Templates calibrated before the other units existed are metric.
-            units = str(obj.get("units", "metres"))
-            share = float(obj.get("cell_share", 0.0))
-            # Templates calibrated before the shift-only refinement existed turned the root too.
-            turns = bool(obj.get("root_turns", True))
-            # Templates calibrated before the state prior existed had none.
-            state_prior = float(obj.get("state_prior", 0.0))
+            biases = float(obj["label_bias"]), float(obj["search_bias"])
+            units, share = str(obj["units"]), float(obj["cell_share"])
+            turns, state_prior = bool(obj["root_turns"]), float(obj["state_prior"])
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a part template ({err})") from None
         arrays = parts + axes + pivots + states
@@ -260,88 +233,6 @@ class PartTemplate:
             raise BadInputError(f"the part template does not fit category {category.name!r} "
                                 f"({P} parts, {J} joints)")
         return cls(parts, axes, pivots, states, *flags, figures, *biases, units, share, turns, state_prior)
-
-
-def _thin(chunks: list, cell: float, n: int, rng: np.random.Generator, share: float) -> np.ndarray:
-    """(<= n, 3) float32: one point per cell of side ``cell`` that at least ``share`` of the
-    chunks (each scan's points of one part, (m, 3)) put points in, or as many as the most shared
-    cell where none reaches that, then at most n of them (seeded)."""
-    points = np.concatenate(chunks)
-    cells = np.floor(points / cell).astype(np.int64)
-    # One integer per cell, so that cells are counted and looked up as numbers.
-    low, span = cells.min(axis=0), np.ptp(cells, axis=0) + 1
-    keys = (cells[:, 0] - low[0]) * (span[1] * span[2]) + (cells[:, 1] - low[1]) * span[2] + cells[:, 2] - low[2]
-    bounds = np.cumsum([0] + [len(c) for c in chunks])
-    # Both in the order of the sorted cell keys: each cell's first point, and how many chunks hit it.
-    _, first = np.unique(keys, return_index=True)
-    scans = np.unique(np.concatenate([np.unique(keys[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]),
-                      return_counts=True)[1]
-    kept = points[np.sort(first[scans >= min(share * len(chunks), scans.max())])]
-    if len(kept) > n:
-        kept = kept[np.sort(rng.choice(len(kept), n, replace=False))]
-    return kept.astype(np.float32)
-
-
-def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int, one: bool = False
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(axes (H, 3), pivots (H, 3), hinge (S,) int64: each scan's): one or two hinge hypotheses
-    from the scans' canonical axes (S, 3) unit and pivots (S, 3): two where the pivots (across
-    the mean axis) form two clusters of at least MIN_HINGE_SHARE each, MIN_HINGE_SEPARATION *
-    extent apart (a door hinged on the left or on the right). ``one``: the mean hinge only (a
-    prismatic joint's pivot means nothing)."""
-    from sklearn.cluster import KMeans
-
-    mean_axis = axes.mean(axis=0) / np.linalg.norm(axes.mean(axis=0))
-    across = pivots - np.outer(pivots @ mean_axis, mean_axis)
-
-    def summary(rows):
-        a = axes[rows].mean(axis=0)
-        return a / np.linalg.norm(a), pivots[rows].mean(axis=0)
-
-    whole = summary(np.arange(len(axes)))
-    if not one and len(axes) >= 2 and np.ptp(across, axis=0).max() > 0:
-        split = KMeans(2, n_init=5, random_state=seed).fit(across).labels_
-        share = min(split.mean(), 1.0 - split.mean())
-        a0, c0 = summary(split == 0)
-        a1, c1 = summary(split == 1)
-        gap = np.linalg.norm(across[split == 0].mean(axis=0) - across[split == 1].mean(axis=0))
-        if share >= MIN_HINGE_SHARE and gap >= MIN_HINGE_SEPARATION * extent:
-            return np.stack([a0, a1]), np.stack([c0, c1]), split.astype(np.int64)
-    return whole[0][None], whole[1][None], np.zeros(len(axes), dtype=np.int64)
-
-
-def build_template(category: Category, part_points: list, axes: np.ndarray, pivots: np.ndarray,
-                   states: np.ndarray, seed: int = 0, units: str = "metres", cell_share: float = 0.0
-                   ) -> PartTemplate:
-    """The template of training scans' GT, canonical frame, in ``units`` (:class:`PartTemplate`),
-    each part's points those of the cells that at least ``cell_share`` of the scans put points of
-    it in (or as many as its most shared cell, where none reaches that; :data:`CELL_SHARES`).
-
-    part_points: P lists of (m, 3) arrays, each scan's points of that part at rest; axes
-    (S, J, 3) unit, signed like the nominal axes; pivots (S, J, 3) in the parent's frame; states
-    (S, J) signed like the axes.
-    """
-    rng = np.random.default_rng(seed)
-    pooled = [np.concatenate(chunks) if chunks else np.zeros((0, 3)) for chunks in part_points]
-    if any(len(p) == 0 for p in pooled):
-        raise BadInputError("a part template needs training points of every part")
-    allpts = np.concatenate(pooled)
-    extent = float((allpts.max(axis=0) - allpts.min(axis=0)).max())
-    parts = [_thin([c for c in chunks if len(c)], CELL_FRACTION * extent, TEMPLATE_POINTS, rng, cell_share)
-             for chunks in part_points]
-    hinge_axes, hinge_pivots, ranges = [], [], []
-    for k in range(category.num_joints):
-        a, c, hinge = _hinges(axes[:, k], pivots[:, k], extent, seed, one=category.joints[k].type == PRISMATIC)
-        hinge_axes.append(a)
-        hinge_pivots.append(c)
-        span = np.zeros((len(a), 2))
-        for h in range(len(a)):
-            at = states[hinge == h, k]
-            lo, hi = float(at.min()), float(at.max())
-            pad = STATE_PAD * max(hi - lo, 1e-6)
-            span[h] = lo - pad, hi + pad
-        ranges.append(span)
-    return PartTemplate(parts, hinge_axes, hinge_pivots, ranges, units=units, cell_share=cell_share)
 
 
 def _motion(joint_type: str, axis: np.ndarray, pivot: np.ndarray, states: np.ndarray
@@ -570,10 +461,10 @@ def search_from_faces(template: PartTemplate, category: Category, found: Articul
                       normals: np.ndarray, flatness: np.ndarray, scan_scale: float = 1.0) -> Articulation:
     """The search (:func:`fit_articulation`, the root not refined) from the root part of ``found``,
     the search's result on ``points`` (n, 3), turned onto the faces of the points it labelled
-    root: :func:`opalign.train.boxframe.align_to_faces` of their normals, the frame nearest to
+    root: :func:`opalign.inference.face_snap.align_to_faces` of their normals, the frame nearest to
     the root's, its position kept. normals (m, 3), flatness (m,): the points'
-    :func:`opalign.train.boxframe.surface_normals`, at their even subset
-    :func:`opalign.train.boxframe.normal_rows`. A face seen larger than the root's (a safe's door
+    :func:`opalign.inference.face_snap.surface_normals`, at their even subset
+    :func:`opalign.inference.face_snap.normal_rows`. A face seen larger than the root's (a safe's door
     wide open, a suitcase's lid) pulls a frame read off every point to the part's angle; the
     search's labels leave the part out. ``found`` itself where fewer than
     :data:`MIN_FACE_NORMALS` of the normals are the root's, or where their faces leave the
@@ -626,8 +517,3 @@ def search_from_stretches(template: PartTemplate, category: Category, found: Art
                 if fit.cost < best.cost:
                     best, best_template = fit, other
     return best, best_template
-
-
-__all__ = ["CELL_SHARES", "MIN_FACE_NORMALS", "SHIFT_FRACTION", "STRETCHES_HORIZONTAL", "STRETCHES_VERTICAL", "UNITS",
-           "Articulation", "PartTemplate", "build_template", "fit_articulation", "part_grid", "metres_per_unit",
-           "part_labels", "posed_sqdist", "search_from_faces", "search_from_shifts", "search_from_stretches"]
