@@ -180,7 +180,9 @@ def _config_fields(text: str) -> dict:
 
 
 @cli.command()
-@click.option("--category", required=True, help="The category to train (see SPEC section 1).")
+@click.option("--category", help="A built-in category to train (see `opalign models`).")
+@click.option("--category-file", type=click.Path(),
+              help="A category of your own, declared in a .json or .toml file (docs/categories.md).")
 @click.option("--data", type=click.Path(), help="Folder of training scans; generated in memory when not given.")
 @click.option("--iterations", type=int, help="Training steps (default: the default config's).")
 @click.option("--batch", type=int, help="Clouds per step, over all processes (default 16).")
@@ -202,7 +204,7 @@ def _config_fields(text: str) -> dict:
                    "'{\"loss\": {\"off\": [\"regJ\"]}, \"lr\": 1e-4}'; its loss and net fields are "
                    "merged into the default recipe's; the options above win over it.")
 @handle_errors
-def train(category, data, iterations, batch, seed, device, out, resume, checkpoint_every, time_limit,
+def train(category, category_file, data, iterations, batch, seed, device, out, resume, checkpoint_every, time_limit,
           labelled, stages, workers, threads, config_json):
     """Train the OP-Align method on one category, self-supervised, and calibrate it.
 
@@ -217,6 +219,16 @@ def train(category, data, iterations, batch, seed, device, out, resume, checkpoi
     from opalign.train.config import TrainConfig
     from opalign.train.loop import train_model
 
+    if (category is None) == (category_file is None):
+        raise BadInputError("give one of --category (a built-in one) and --category-file (your own)")
+    if category_file is not None:
+        from opalign.categories import read_category_file, register_category
+
+        declared = read_category_file(category_file)
+        try:
+            category = register_category(declared).name
+        except BadInputError as err:
+            raise BadInputError(err.problem, category_file) from None
     changes = _config_fields(config_json) if config_json is not None else {}
     changes["seed"] = seed
     for key, value in (("iterations", iterations), ("batch_size", batch), ("checkpoint_every", checkpoint_every),

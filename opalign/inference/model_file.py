@@ -1,7 +1,8 @@
 """The opalign model file: the network, its calibration, predict's sampling, and how it was made.
 
-A model file is a checkpoint of kind "model" (:mod:`opalign.checkpoint`). Its ``schema`` says
-which calibration fields it holds. Schema 1 (opalign 0.1 and 0.2) left out the fields added
+A model file is a checkpoint of kind "model" (:mod:`opalign.checkpoint`). It carries its
+category's declaration (:func:`opalign.categories.category_from_dict`), which loading registers.
+Its ``schema`` says which calibration fields it holds. Schema 1 (opalign 0.1 and 0.2) left out the fields added
 after a model was made; :func:`migrate` gives them what those models did without them, so that
 the readers (``from_dict``) need every field.
 """
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..categories import CATEGORIES, get_category
+from ..categories import BUILTIN, category_from_dict, get_category, register_category
 from ..checkpoint import load_checkpoint, save_checkpoint
 from ..errors import BadInputError, one_line
 from ..nn import NetConfig, OPAlignNet
@@ -84,6 +85,7 @@ def save_model(path: str | os.PathLike, model: Model) -> None:
     save_checkpoint(path, "model", {
         "schema": SCHEMA,
         "category": model.category,
+        "category_spec": get_category(model.category).to_dict(),
         "net_config": model.net.config.to_dict(),
         "state": state,
         "calibration": model.calibration.to_dict(),
@@ -99,7 +101,13 @@ def load_model_file(path: str | os.PathLike) -> Model:
     data = load_checkpoint(path, "model", MODEL_KEYS)
     try:
         category = str(data["category"])
-        if category not in CATEGORIES:
+        # A model carries its category (schema 2); a schema-1 model's is a built-in one.
+        spec = data.get("category_spec")
+        if spec is not None:
+            if spec.get("name") != category:
+                raise BadInputError(f"the model's category {category!r} and its declaration disagree")
+            register_category(category_from_dict(spec))
+        elif category not in BUILTIN:
             raise BadInputError(f"unknown category {category!r}")
         num_points, seed = int(data["predict"]["num_points"]), int(data["predict"]["seed"])
         if num_points < 2 or seed < 0:

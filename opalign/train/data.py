@@ -24,6 +24,7 @@ from typing import Iterator, NamedTuple, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..categories import BUILTIN
 from ..data.cues import sensor_cues, sensor_frame
 from ..data.generate import generate_scan, generate_scans
 from ..data.io import list_scans, read_scan, scan_from_arrays
@@ -113,6 +114,9 @@ def generated_scans(config: TrainConfig, workers: int = 1, rank: int = 0, world:
     """(index, scan) of the training scans of ``config`` made by the generator, in memory, one
     at a time (train split, seed ``config.seed``, ``config.num_instances`` objects). With
     ``world`` > 1, only scans ``rank, rank + world, ...`` (the caller gathers the shares)."""
+    if config.category not in BUILTIN:
+        raise BadInputError(f"the generator makes only the built-in categories, not {config.category!r}: "
+                            "train on a folder of its scans (--data)")
     if workers > 1 and world == 1:
         records = generate_scans(config.category, config.num_scans, seed=config.seed, split="train",
                                  instances=config.num_instances, workers=workers)
