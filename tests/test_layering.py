@@ -27,13 +27,16 @@ RANKS = [
     ("opalign.calibrate", 3),
     ("opalign.train", 4),
     ("opalign.methods", 5), ("opalign.pipeline", 5), ("opalign.eval", 5), ("opalign.viz", 5),
-    ("opalign.benchmarks", 5), ("opalign.testing", 5), ("opalign.models", 5), ("opalign", 5),
+    ("opalign.benchmarks", 5), ("opalign.testing", 5), ("opalign.models", 5),
 ]
 NAMES = {0: "kernels/ops/data", 1: "nn", 2: "inference", 3: "calibrate", 4: "train", 5: "methods"}
 
 
 def rank(module: str) -> int:
-    """The rank of the longest prefix of :data:`RANKS` that names ``module`` or a package above it."""
+    """The rank of the longest prefix of :data:`RANKS` that names ``module`` or a package above it;
+    the package's own ``__init__`` (its version, nothing imported) is at the bottom."""
+    if module == "opalign":
+        return 0
     for prefix, value in sorted(RANKS, key=lambda item: -len(item[0])):
         if module == prefix or module.startswith(prefix + "."):
             return value
@@ -65,12 +68,18 @@ def imports_of(source: str, module: str, is_package: bool) -> list[tuple[int, st
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module
-            # "from . import x" names submodules: each is imported.
+            # "from . import x" names submodules, or names the package itself defines.
             if node.module is None:
-                found += [(node.lineno, f"{target}.{alias.name}") for alias in node.names]
+                found += [(node.lineno, f"{target}.{alias.name}" if _is_module(f"{target}.{alias.name}") else target)
+                          for alias in node.names]
             else:
                 found.append((node.lineno, target))
     return [(line, name) for line, name in found if name == "opalign" or name.startswith("opalign.")]
+
+
+def _is_module(name: str) -> bool:
+    path = ROOT.joinpath(*name.split("."))
+    return path.with_suffix(".py").is_file() or (path / "__init__.py").is_file()
 
 
 SOURCES = sorted(PACKAGE.rglob("*.py"))
@@ -90,10 +99,12 @@ def test_imports_run_one_way(path):
 
 
 def test_the_check_resolves_relative_imports_and_sees_inside_functions():
-    source = "from ..calibrate import paper\nfrom . import stages\ndef f():\n    import opalign.train.loop\n"
+    source = ("from ..calibrate import paper\nfrom . import stages\nfrom .. import __version__\n"
+              "def f():\n    import opalign.train.loop\n")
     found = imports_of(source, "opalign.inference.probe", is_package=False)
-    assert found == [(1, "opalign.calibrate"), (2, "opalign.inference.stages"), (4, "opalign.train.loop")]
-    assert [rank(name) for _, name in found] == [3, 2, 4]
+    assert found == [(1, "opalign.calibrate"), (2, "opalign.inference.stages"), (3, "opalign"),
+                     (5, "opalign.train.loop")]
+    assert [rank(name) for _, name in found] == [3, 2, 0, 4]
 
 
 def _attribute_names(path: Path) -> set[str]:
