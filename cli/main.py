@@ -357,6 +357,35 @@ def _test_figures(model_path: str) -> str:
 
 
 @cli.command()
+@click.option("--model", required=True, help="A category name (shipped model) or an opalign checkpoint file.")
+@handle_errors
+def info(model):
+    """Describe an opalign model: its category, its calibration, the stages predict runs, and how
+    it was made."""
+    from opalign.inference.stages import active_stages
+    from opalign.methods.registry import load_model
+
+    method = load_model("opalign", model)
+    cat, cal, record = method.category_spec, method.calibration_, method.record
+    joints = ", ".join(f"{cat.parts[j.parent]} -> {cat.parts[j.child]} ({j.type})" for j in cat.joints)
+    labelled = "unknown" if cal.labelled_scans is None else str(cal.labelled_scans)
+    made = record.get("command") or "not recorded"
+    recalibrated = (record.get("calibration") or {}).get("command")
+    if recalibrated:
+        made += f"; then {recalibrated}"
+    agreement = record.get("frame_agreement") or {}
+    rows = [("category", f"{cat.name}: parts {', '.join(cat.parts)}; joints {joints or 'none'}"),
+            ("calibration", f"{labelled} labelled scans, stages {(record.get('calibration') or {}).get('stages', 'unknown')}"
+                            + ("; parts named part0, part1... (the learned frame)" if cal.learned_frame else "")),
+            ("predict stages", ", ".join(active_stages(cal))),
+            ("predict sampling", f"{method.num_points_} points, seed {method.seed_}, consensus {cal.consensus}"),
+            ("made by", f"{made} (opalign {record.get('opalign_version', 'before 0.3')})"),
+            ("frame agreement", ", ".join(f"{k} {v}" for k, v in agreement.items() if k != "steps") or "not recorded")]
+    for name, value in rows:
+        click.echo(f"{name + ':':<18}{value}")
+
+
+@cli.command()
 @click.argument("what", type=click.Choice(["all", "kernels", "predict", "generate"]), default="all")
 @click.option("--repeats", type=int, default=30, show_default=True, help="Timed repeats per kernel.")
 @handle_errors

@@ -138,3 +138,13 @@ def test_a_cycle_is_told_from_a_part_without_a_parent():
         category_from_dict(parts)
     with pytest.raises(BadInputError, match="cannot be a joint's child"):
         category_from_dict({**HINGE_BOX, "joints": [{**HINGE_BOX["joints"][0], "parent": "top", "child": "bottom"}]})
+
+
+def test_info_describes_a_model_and_its_stages(cli, hinge_box_model):
+    proc = cli("info", "--model", hinge_box_model)
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(line.split(":", 1) for line in proc.stdout.splitlines())
+    assert lines["category"].strip() == "hinge box: parts bottom, top; joints bottom -> top (revolute)"
+    assert lines["calibration"].strip().startswith("0 labelled scans") and "learned frame" in lines["calibration"]
+    assert lines["predict stages"].strip() == "network, part offsets, joint axes"
+    assert "opalign train --category-file" in lines["made by"]
