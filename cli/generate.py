@@ -14,8 +14,10 @@ from .common import handle_errors, progress
 @click.option("--num", required=True, type=int, help="Number of scans to write.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder to write into (made if missing).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of views, joint states and sensor noise.")
-@click.option("--split", default="train", show_default=True, type=click.Choice(["train", "test", "val"]),
-              help="Train, test and val (validation) scans show disjoint object instances.")
+@click.option("--split", default="train", show_default=True,
+              type=click.Choice(["train", "test", "val", "test-families"]),
+              help="Train, test and val (validation) scans show disjoint objects of the training shape families; "
+                   "test-families shows only the held-out families.")
 @click.option("--instances", default=None, type=int, help="Distinct objects to show [default: one per 10 scans].")
 @click.option("--workers", default=1, show_default=True, type=int, help="Processes; the files do not depend on it.")
 @click.option("--pickled", is_flag=True, help="Write the pickled-dict form (as the OP-Align dataset ships).")

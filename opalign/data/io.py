@@ -25,7 +25,8 @@ keeps a seeded uniform subset of ``max_points`` of them, in file order, with a w
 ``Scan.extras["kept_indices"]`` then holds their indices among the file's object points.
 ``Scan.extras["num_object_points"]`` always holds the file's object point count, and
 ``Scan.extras["instance"]`` the object instance id of an ``.npz`` that has the generator's
-``instance`` key (the calibration keeps an instance's scans together when it cross-validates).
+``instance`` key (the calibration keeps an instance's scans together when it cross-validates),
+and ``Scan.extras["family"]`` its shape family where the file has a ``family`` key.
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ _CHUNK = 1 << 18
 _ROTATION_TOLERANCE = 1e-3
 
 _NPZ_KEYS = tuple(
-    "pc color detection segmentation part joint category joint_state joint_type hw instance".split()
+    "pc color detection segmentation part joint category joint_state joint_type hw instance family".split()
 )
 _GT_KEYS = ("segmentation", "part", "joint")
 
@@ -566,6 +567,8 @@ def scan_from_arrays(fields: Mapping[str, Any], path: str | None = None,
     extras = _extras(pixels.size, kept)
     if "instance" in fields:  # the generator's object instance id
         extras["instance"] = int(_integers(fields["instance"], (), "instance", path))
+    if "family" in fields:  # the generator's shape family of that instance
+        extras["family"] = " ".join(_strings(fields["family"], "family", path))
     if kept is not None:
         pixels = pixels[kept]
 

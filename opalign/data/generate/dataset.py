@@ -3,7 +3,9 @@
 Every scan is a pure function of (category, split, seed, index): its instance is
 ``first_instance(split) + index % instances`` and every random draw of the view, the joint
 states and the sensor comes from a generator seeded with those four numbers. So the same seed
-gives the same files, in any number of worker processes.
+gives the same files, in any number of worker processes. The train, val and test splits show
+the category's training shape families, the test-families split only its held-out ones
+(:mod:`.objects.families`).
 
 Ground truth follows SPEC sections 1-2 (camera frame, metres): ``part`` rows hold R_cam_part
 row-major (9), t (3), the part's canonical bounding-box extents (3); ``joint`` rows hold the
@@ -24,12 +26,14 @@ from ...categories import get_category
 from ...errors import BadInputError
 from ..io import write_scan_npz
 from . import render
-from .objects import ArticulatedObject, build_object
+from .objects import HELD_OUT_FIRST_INSTANCE, ArticulatedObject, build_object
 from .render import SensorParams
 
-SPLITS = ("train", "test", "val")
+# New splits go at the end: a split's position seeds its scans (see _scan_rng).
+SPLITS = ("train", "test", "val", "test-families")
 TEST_FIRST_INSTANCE = 1_000_000  # train instance ids are below, test ids from here on
 VAL_FIRST_INSTANCE = 2_000_000  # validation ids from here on: the splits never share an object
+TEST_FAMILIES_FIRST_INSTANCE = HELD_OUT_FIRST_INSTANCE  # from here on, only held-out shape families
 SCANS_PER_INSTANCE = 10  # default number of views per instance
 MIN_PART_POINTS = 150  # a scan is redrawn until each part shows at least this many points
 FILL_RANGE = (0.35, 0.70)  # fraction of the image width the object spans
@@ -44,9 +48,11 @@ _BACKGROUND_COLORS = ((0.85, 0.85, 0.82), (0.6, 0.62, 0.65), (0.75, 0.7, 0.6), (
 def first_instance(split: str) -> int:
     """The first instance id of ``split``: 0 for train, TEST_FIRST_INSTANCE for test,
     VAL_FIRST_INSTANCE for val (validation: objects that neither train nor test shows, for the
-    choices made after training without looking at the test split)."""
+    choices made after training without looking at the test split), and
+    TEST_FAMILIES_FIRST_INSTANCE for test-families (objects of the held-out shape families)."""
     _check_split(split)
-    return {"train": 0, "test": TEST_FIRST_INSTANCE, "val": VAL_FIRST_INSTANCE}[split]
+    return {"train": 0, "test": TEST_FIRST_INSTANCE, "val": VAL_FIRST_INSTANCE,
+            "test-families": TEST_FAMILIES_FIRST_INSTANCE}[split]
 
 
 def default_instances(num: int) -> int:
@@ -174,8 +180,9 @@ def generate_scan(category: str, index: int, *, instances: int, seed: int = 0, s
 
     Keys: pc (H*W, 3) float32, color (H*W, 3) uint8, detection (H*W,) uint8, segmentation
     (H*W,) uint8 (part label + 1, 0 background), part (P, 15) float64, joint (J, 6) float64,
-    category str, joint_state (J,) float64, joint_type (J,) str, hw (2,) int64, and instance
-    (int64, the instance id, from which :func:`build_object` rebuilds the canonical meshes).
+    category str, joint_state (J,) float64, joint_type (J,) str, hw (2,) int64, instance
+    (int64, the instance id, from which :func:`build_object` rebuilds the canonical meshes) and
+    family (str, the instance's shape family).
     ``nthreads`` is Open3D's raycasting thread count (0 = all cores).
     """
     cat = get_category(category)
@@ -196,9 +203,10 @@ def generate_scan(category: str, index: int, *, instances: int, seed: int = 0, s
         raw = np.bincount(seg, minlength=obj.num_parts + 1)[1:]
         if raw.min() < 1.3 * MIN_PART_POINTS:
             continue
-        depth = render.sensor_depth(hits, rng, sensor)
+        surface = render.surface_at(hits, meshes_cam, view.plane_color)
+        depth = render.sensor_depth(hits, rng, sensor, surface)
         pc = (depth[:, None] * render.pixel_directions()).astype(np.float32)
-        detection = render.detection_mask(seg > 0, rng, sensor)
+        detection = render.detection_mask(seg > 0, rng, sensor, hits.geometry == obj.num_parts)
         color = render.shade_colors(hits, [m.colors for m in meshes_cam], view.plane_color,
                                     view.background, rng)
         if visible_part_points(seg, depth > 0, detection, obj.num_parts).min() >= MIN_PART_POINTS:
@@ -228,6 +236,7 @@ def _record(obj, category, states, seg, pc, detection, color, R_cam_canon, t_cam
         "joint_type": np.array([jm.type for jm in obj.joints]),
         "hw": np.array([render.H, render.W], np.int64),
         "instance": np.array(obj.instance, np.int64),
+        "family": np.array(obj.family),
     }
 
 

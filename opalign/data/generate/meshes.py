@@ -1,8 +1,10 @@
 """Triangle-mesh primitives in numpy: boxes, bevelled superellipse prisms, trays, lofts, tubes.
 
-Units are metres. A :class:`Mesh` holds vertices (V, 3) float64, triangles (T, 3) int32 and one
-albedo per triangle (T, 3) float32 in 0..1. Triangle winding is not kept consistent: the renderer
-hits both sides of a face and shades by ``|n . v|``, so no primitive needs outward normals.
+Units are metres. A :class:`Mesh` holds vertices (V, 3) float64, triangles (T, 3) int32, one
+albedo per triangle (T, 3) float32 in 0..1 and one gloss per triangle (T,) float32 in 0..1 (how
+mirror-like the surface is: the depth sensor loses returns on glossy surfaces). Triangle winding
+is not kept consistent: the renderer hits both sides of a face and shades by ``|n . v|``, so no
+primitive needs outward normals.
 
 Most shapes are *lofts*: a stack of closed rings with the same vertex count, joined strip by
 strip. Rings that are all sampled along the same rays from one centre (see :func:`superellipse`)
@@ -16,7 +18,7 @@ Plane axes: a prism or tray ``along`` an axis has its outline in the other two a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -31,23 +33,29 @@ _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 
 @dataclass(frozen=True)
 class Mesh:
-    """A triangle soup with per-triangle albedo.
+    """A triangle soup with per-triangle albedo and gloss.
 
     vertices  (V, 3) float64, metres
     triangles (T, 3) int32, indices into vertices
     colors    (T, 3) float32, albedo 0..1
+    gloss     (T,) float32, 0 matte .. 1 mirror-like; matte (zeros) when not given
     """
 
     vertices: np.ndarray
     triangles: np.ndarray
     colors: np.ndarray
+    gloss: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.gloss is None:
+            object.__setattr__(self, "gloss", np.zeros(self.triangles.shape[0], np.float32))
 
     def transformed(self, R: np.ndarray, t) -> "Mesh":
         """The mesh with every vertex q moved to ``R q + t``; R (3, 3), t (3,)."""
-        return Mesh(self.vertices @ np.asarray(R, float).T + np.asarray(t, float), self.triangles, self.colors)
+        return replace(self, vertices=self.vertices @ np.asarray(R, float).T + np.asarray(t, float))
 
     def translated(self, t) -> "Mesh":
-        return Mesh(self.vertices + np.asarray(t, float), self.triangles, self.colors)
+        return replace(self, vertices=self.vertices + np.asarray(t, float))
 
     @property
     def bounds(self) -> np.ndarray:
@@ -71,7 +79,13 @@ def merge(meshes) -> Mesh:
         np.concatenate([m.vertices for m in meshes]),
         np.concatenate([m.triangles + o for m, o in zip(meshes, offsets)]).astype(np.int32),
         np.concatenate([m.colors for m in meshes]),
+        np.concatenate([m.gloss for m in meshes]),
     )
+
+
+def glossy(mesh: Mesh, gloss: float) -> Mesh:
+    """``mesh`` with every triangle's gloss set to ``gloss`` (0 matte .. 1 mirror-like)."""
+    return replace(mesh, gloss=np.full(mesh.num_triangles, gloss, np.float32))
 
 
 def box(size, center=(0.0, 0.0, 0.0), color=(0.7, 0.7, 0.7)) -> Mesh:

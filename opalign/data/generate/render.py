@@ -7,6 +7,10 @@ flattened row-major (index v * W + u). World frame: +y up, the support plane is 
 All parts sit in ONE ``RaycastingScene``, so they occlude each other, and the geometry id of a
 hit tells which part a pixel sees; the support plane under the object is intersected in closed
 form where no part is hit (seen from above, it can never hide a part).
+
+Ground-truth labels follow the ray: a pixel is labelled with the surface its ray hits, whatever
+the sensor does to its depth. A flying pixel (an edge pixel whose depth is pulled towards the
+farther surface behind it) thus keeps the label of the nearer surface, the one it belongs to.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy import ndimage
+from scipy.special import ndtr
 
 from .meshes import Mesh
 
@@ -36,8 +41,18 @@ class SensorParams:
     edge_jump            a depth step (metres) to a neighbour that marks an edge pixel
     edge_drop, edge_mix  chance that an edge pixel is lost / becomes a "flying pixel" between
                          the two surfaces
+    dark_albedo          surfaces darker than this albedo (luminance 0..1) lose returns ...
+    dark_loss            ... with a chance up to this (lo, hi) per-scan range at albedo 0
+    gloss_loss           (lo, hi) per-scan chance that a fully glossy surface loses a return,
+                         times 1 - |cos incidence| (the pattern is reflected away)
+    highlight_cos        glossy returns with |cos incidence| above this saturate: lost with a
+                         chance equal to the gloss
+    loss_patch           pixels; dark and glossy losses come in patches about this size
     dilation             (lo, hi) pixels by which the detector's mask overgrows the object
     holes                (max count, min radius px, max radius px) of holes in that mask
+    table_leak           chance per scan that the mask also spreads onto the table below the
+                         object in the image ...
+    table_leak_rows      ... by (lo, hi) pixel rows, varying smoothly along the silhouette
     """
 
     noise_a: float = 0.0012
@@ -47,8 +62,15 @@ class SensorParams:
     edge_jump: float = 0.03
     edge_drop: float = 0.35
     edge_mix: float = 0.25
+    dark_albedo: float = 0.12
+    dark_loss: tuple[float, float] = (0.2, 0.8)
+    gloss_loss: tuple[float, float] = (0.2, 0.6)
+    highlight_cos: float = 0.985
+    loss_patch: float = 8.0
     dilation: tuple[int, int] = (2, 5)
     holes: tuple[int, int, int] = (4, 2, 6)
+    table_leak: float = 0.5
+    table_leak_rows: tuple[int, int] = (4, 30)
 
     def sigma(self, z: np.ndarray) -> np.ndarray:
         """Depth noise standard deviation (metres) at depth z (metres), same shape as z."""
@@ -271,8 +293,84 @@ def raycast(meshes_cam: list[Mesh], plane: Plane, nthreads: int = 0) -> RayHits:
     return RayHits(depth, geometry, primitive, cos_inc)
 
 
-def sensor_depth(hits: RayHits, rng: np.random.Generator, params: SensorParams) -> np.ndarray:
-    """(H*W,) float32 measured depth: noise, dropout, grazing loss, edge effects; 0 = no return."""
+def _hit_rows(hits: RayHits, triangle_counts: list[int]) -> np.ndarray:
+    """(H*W,) int32: each pixel's row in a table of every mesh's triangles (mesh by mesh, in the
+    order of ``triangle_counts``), then one row for the support plane and one for the background."""
+    P = len(triangle_counts)
+    offsets = np.cumsum([0] + list(triangle_counts)).astype(np.int32)
+    geom = hits.geometry
+    index = np.full(geom.shape[0], offsets[-1] + 1, np.int32)  # background
+    index[geom == P] = offsets[-1]
+    on_mesh = np.flatnonzero((geom >= 0) & (geom < P))
+    index[on_mesh] = offsets[geom[on_mesh]] + hits.primitive[on_mesh]
+    return index
+
+
+@dataclass
+class Surface:
+    """What each pixel's ray hits, as the depth sensor cares about it; row-major (H*W,) float32.
+
+    albedo  luminance 0..1 of the hit surface's albedo (1 where nothing is hit)
+    gloss   0 matte .. 1 mirror-like (0 on the support plane and where nothing is hit)
+    """
+
+    albedo: np.ndarray
+    gloss: np.ndarray
+
+
+def surface_at(hits: RayHits, meshes: list[Mesh], plane_color) -> Surface:
+    """The :class:`Surface` of every pixel, from the hit triangle of ``meshes`` (the list given to
+    :func:`raycast`) or the support plane of albedo ``plane_color`` (3,)."""
+    rows = _hit_rows(hits, [m.num_triangles for m in meshes])
+    luma = np.array([0.299, 0.587, 0.114], np.float32)
+    albedo = np.concatenate([m.colors @ luma for m in meshes]
+                            + [np.float32([np.asarray(plane_color, np.float32) @ luma, 1.0])])
+    gloss = np.concatenate([m.gloss for m in meshes] + [np.zeros(2, np.float32)])
+    return Surface(albedo[rows].astype(np.float32), gloss[rows].astype(np.float32))
+
+
+def patch_field(rng: np.random.Generator, pixels: np.ndarray, patch: float) -> np.ndarray:
+    """(M,) float64 in (0, 1) at the row-major ``pixels`` (M,) of one smooth random image.
+
+    A grid of standard normals one node per ``patch`` pixels, interpolated bilinearly and divided
+    by the interpolation's own standard deviation, is normal at every pixel; its normal CDF is
+    then uniform on (0, 1) at every pixel, and correlated over about ``patch`` pixels. So
+    ``patch_field(...) < p`` loses a share p of the pixels, in patches.
+    """
+    g = rng.standard_normal((int(H / patch) + 2, int(W / patch) + 2))
+    v, u = np.divmod(np.asarray(pixels, np.int64), W)
+    y, x = (v + 0.5) / patch, (u + 0.5) / patch
+    i, j = y.astype(np.int64), x.astype(np.int64)
+    a, b = y - i, x - j
+    f = (g[i, j] * (1 - a) * (1 - b) + g[i + 1, j] * a * (1 - b)
+         + g[i, j + 1] * (1 - a) * b + g[i + 1, j + 1] * a * b)
+    var = ((1 - a) ** 2 + a**2) * ((1 - b) ** 2 + b**2)
+    return ndtr(f / np.sqrt(var))
+
+
+def material_loss(hits: RayHits, surface: Surface, rng: np.random.Generator, params: SensorParams) -> np.ndarray:
+    """(H*W,) bool: returns lost on dark or glossy surfaces, in patches (:func:`patch_field`).
+
+    The chance of a loss is dark * max(0, 1 - albedo / dark_albedo) + gloss * (shine * (1 - |cos|)
+    + [|cos| > highlight_cos]), with the scan's dark and shine drawn from ``dark_loss`` and
+    ``gloss_loss``: dark surfaces absorb the projected pattern, glossy ones reflect it away or,
+    facing the camera, saturate.
+    """
+    dark = rng.uniform(*params.dark_loss)
+    shine = rng.uniform(*params.gloss_loss)
+    cos = hits.cos_inc
+    chance = dark * np.clip(1.0 - surface.albedo / params.dark_albedo, 0.0, 1.0)
+    chance += surface.gloss * (shine * (1.0 - cos) + (cos > params.highlight_cos))
+    lost = np.zeros(cos.shape[0], bool)
+    at = np.flatnonzero(chance > 0)
+    lost[at] = patch_field(rng, at, params.loss_patch) < chance[at]
+    return lost
+
+
+def sensor_depth(hits: RayHits, rng: np.random.Generator, params: SensorParams,
+                 surface: Surface | None = None) -> np.ndarray:
+    """(H*W,) float32 measured depth: noise, dropout, grazing loss, edge effects, and with a
+    ``surface`` the losses on dark and glossy surfaces (:func:`material_loss`); 0 = no return."""
     z = hits.depth.copy()
     valid = (z >= MIN_RANGE) & (z <= MAX_RANGE)  # false on misses (inf)
     # An edge pixel has a 4-neighbour much farther away (the far side of a silhouette).
@@ -290,6 +388,8 @@ def sensor_depth(hits: RayHits, rng: np.random.Generator, params: SensorParams) 
     valid[edge[draw < params.edge_drop]] = False
     grazing = np.flatnonzero(valid & (hits.cos_inc < params.grazing_cos))
     valid[grazing[rng.random(grazing.size) < 0.85]] = False
+    if surface is not None:
+        valid &= ~material_loss(hits, surface, rng, params)
     valid &= rng.random(z.size, dtype=np.float32) >= rng.uniform(*params.dropout)
     zv = np.where(valid, z, np.float32(0.0))
     sigma = params.sigma(zv) * (1.0 + 1.5 * (1.0 - hits.cos_inc) ** 2)
@@ -297,11 +397,34 @@ def sensor_depth(hits: RayHits, rng: np.random.Generator, params: SensorParams) 
     return np.where(valid & (zv > 0), zv, np.float32(0.0)).astype(np.float32)
 
 
-def detection_mask(object_mask: np.ndarray, rng: np.random.Generator, params: SensorParams) -> np.ndarray:
+def table_leak(object_img: np.ndarray, table_img: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(H, W) bool: table pixels within ``rows[u]`` rows below an object pixel of their column u.
+
+    object_img, table_img  (H, W) bool; rows (W,) int >= 0
+    """
+    count = np.concatenate([np.zeros((1, W), np.int64), np.cumsum(object_img, 0)])  # (H + 1, W)
+    top = np.clip(np.arange(H)[:, None] - rows[None, :], 0, H)
+    # Object pixels in rows top..v-1 of the column: count[v] - count[top].
+    above = count[:-1] - np.take_along_axis(count, top, 0)
+    return table_img & (above > 0)
+
+
+def detection_mask(object_mask: np.ndarray, rng: np.random.Generator, params: SensorParams,
+                   table_mask: np.ndarray | None = None) -> np.ndarray:
     """(H*W,) uint8 detector output: the true object mask (H*W,) bool grown by a few pixels,
-    with a few small holes, so background pixels next to the object leak in as outliers."""
+    with a few small holes, so background pixels next to the object leak in as outliers.
+
+    With ``table_mask`` (H*W,) bool, the pixels that see the table, the mask spreads onto the
+    table below the object in the image in a share ``table_leak`` of the scans, as detectors
+    often take in the surface an object stands on.
+    """
     img = object_mask.reshape(H, W)
     grown = ndimage.binary_dilation(img, np.ones((3, 3), bool), iterations=int(rng.integers(params.dilation[0], params.dilation[1] + 1)))
+    if table_mask is not None and rng.random() < params.table_leak:
+        lo, hi = params.table_leak_rows
+        # The depth of the leak varies along the silhouette: a smooth field over the columns.
+        reach = patch_field(rng, np.arange(W), 40.0)
+        grown |= table_leak(img, table_mask.reshape(H, W), np.round(lo + (hi - lo) * reach).astype(np.int64))
     inside = np.flatnonzero(img)
     n_holes = int(rng.integers(0, params.holes[0] + 1)) if inside.size else 0
     if n_holes:
@@ -322,16 +445,11 @@ def shade_colors(hits: RayHits, albedo_per_mesh: list[np.ndarray], plane_color, 
     plane_color      (3,) albedo of the support plane (geometry index len(albedo_per_mesh))
     background       (3,) colour of pixels that hit nothing
     """
-    P = len(albedo_per_mesh)
-    offsets = np.cumsum([0] + [a.shape[0] for a in albedo_per_mesh]).astype(np.int32)
     table = np.concatenate(list(albedo_per_mesh) + [np.asarray(plane_color, np.float32).reshape(1, 3),
                                                     np.asarray(background, np.float32).reshape(1, 3)])
     table = (table * 255).astype(np.float32)
     geom = hits.geometry
-    index = np.full(geom.shape[0], offsets[-1] + 1, np.int32)  # background
-    index[geom == P] = offsets[-1]
-    on_mesh = np.flatnonzero((geom >= 0) & (geom < P))
-    index[on_mesh] = offsets[geom[on_mesh]] + hits.primitive[on_mesh]
+    index = _hit_rows(hits, [a.shape[0] for a in albedo_per_mesh])
     diffuse, ambient = np.float32(rng.uniform(0.55, 0.75)), np.float32(rng.uniform(0.3, 0.45))
     gain = np.float32(rng.uniform(0.85, 1.15))
     light = np.where(geom >= 0, diffuse * hits.cos_inc + ambient, np.float32(1.0)) * gain

@@ -12,6 +12,7 @@ instance id, the recorded joint states. Nothing is taken on trust from the recor
   recorded child pose, and the recorded pivot / direction must be the canonical joint axis
   carried by the parent's pose;
 - rotations are proper (orthonormal, det +1); scales are the meshes' bounding-box extents;
+- the recorded shape family, where there is one, is the rebuilt instance's;
 - every part shows at least ``MIN_PART_POINTS`` object points; states lie in their ranges.
 """
 
@@ -78,6 +79,7 @@ class _Truth:
     state: np.ndarray  # (J,)
     types: tuple
     instance: int | None
+    family: str | None
 
 
 def _from_record(record: dict) -> _Truth:
@@ -93,6 +95,7 @@ def _from_record(record: dict) -> _Truth:
         part[:, :9].reshape(-1, 3, 3), part[:, 9:12], part[:, 12:15], joint[:, :3], joint[:, 3:6],
         np.asarray(record["joint_state"], np.float64), tuple(str(s) for s in np.asarray(record["joint_type"])),
         int(record["instance"]) if "instance" in record else None,
+        str(np.asarray(record["family"])) if "family" in record else None,
     )
 
 
@@ -108,6 +111,7 @@ def _from_scan(scan: Scan) -> _Truth:
         tuple(int(x) for x in scan.hw), np.asarray(gt.labels, np.int64), gt.part_rotations,
         gt.part_translations, gt.part_scales, gt.joint_pivots, gt.joint_directions, np.asarray(gt.joint_states),
         tuple(gt.joint_types) if gt.joint_types is not None else None, None if inst is None else int(inst),
+        scan.extras.get("family"),
     )
 
 
@@ -158,6 +162,8 @@ def validate(scan: dict | Scan, obj: ArticulatedObject | None = None,
         obj = build_object(cat.name, truth.instance)
     report = ValidationReport()
     problems = report.problems
+    if truth.family is not None and truth.family != obj.family:
+        problems.append(f"family {truth.family!r} differs from the instance's {obj.family!r}")
     P, J = cat.num_parts, cat.num_joints
     if truth.R.shape != (P, 3, 3) or truth.pivot.shape != (J, 3):
         problems.append(f"expected {P} parts and {J} joints, got {truth.R.shape[0]} and {truth.pivot.shape[0]}")

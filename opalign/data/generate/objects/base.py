@@ -42,6 +42,7 @@ class ArticulatedObject:
     up_canon     (3,) the canonical direction that points up when the object rests on a table
     front_canon  (3,) the canonical direction the camera's azimuth is measured from
     view         (azimuth half-range deg, elevation min deg, elevation max deg) of the camera
+    family       the name of its shape family (:mod:`.families`); set by ``build_object``
     """
 
     category: str
@@ -51,6 +52,7 @@ class ArticulatedObject:
     up_canon: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
     front_canon: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     view: tuple[float, float, float] = (75.0, 5.0, 60.0)
+    family: str = ""
 
     @property
     def num_parts(self) -> int:
