@@ -2,9 +2,9 @@
 
     .venv/bin/python scripts/validate_generated.py [--num 200] [--workers 2] [--seed 0] [CATEGORY...]
 
-Scans are made in memory (train split, one instance per 10 scans, plus the test split's
-instances for a tenth of them) and checked with ``opalign.data.generate.validate``. Prints one
-line per category and exits 1 if any scan fails.
+Scans are made in memory (train split, one instance per 10 scans, plus a tenth of them from the
+test split's instances and a tenth from the test-families split's) and checked with
+``opalign.data.generate.validate``. Prints one line per category and exits 1 if any scan fails.
 """
 
 from __future__ import annotations
@@ -46,8 +46,9 @@ def main() -> int:
     with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
         for category in args.categories:
             n_test = args.num // 10
-            jobs = [(category, "train", i, args.seed, max(1, args.num // 10)) for i in range(args.num - n_test)]
-            jobs += [(category, "test", i, args.seed, max(1, n_test // 10)) for i in range(n_test)]
+            jobs = [(category, "train", i, args.seed, max(1, args.num // 10)) for i in range(args.num - 2 * n_test)]
+            jobs += [(category, split, i, args.seed, max(1, n_test // 10)) for split in ("test", "test-families")
+                     for i in range(n_test)]
             start = time.perf_counter()
             results = list(pool.map(_check, jobs, chunksize=4))
             bad = [r for r in results if not r[3]]

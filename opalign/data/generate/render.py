@@ -70,7 +70,7 @@ class SensorParams:
     dilation: tuple[int, int] = (2, 5)
     holes: tuple[int, int, int] = (4, 2, 6)
     table_leak: float = 0.5
-    table_leak_rows: tuple[int, int] = (4, 30)
+    table_leak_rows: tuple[int, int] = (3, 20)
 
     def sigma(self, z: np.ndarray) -> np.ndarray:
         """Depth noise standard deviation (metres) at depth z (metres), same shape as z."""

@@ -18,7 +18,9 @@ from opalign.data.generate import (
     validate,
     validate_file,
 )
-from opalign.data.generate.dataset import MIN_PART_POINTS
+from opalign.data.generate import render
+from opalign.data.generate.dataset import MIN_PART_POINTS, TEST_FAMILIES_FIRST_INSTANCE, scan_instance
+from opalign.data.generate.objects import build_object, category_families, family_pool, instance_family
 from opalign.data.io import read_scan
 from opalign.errors import BadInputError
 
@@ -44,6 +46,7 @@ def test_record_layout(laptop_records):
         assert rec[key].shape == shape and rec[key].dtype == dtype, key
     assert str(rec["category"]) == "laptop" and list(rec["joint_type"]) == ["revolute"]
     assert list(rec["hw"]) == [480, 640] and int(rec["instance"]) in (0, 1)
+    assert str(rec["family"]) == build_object("laptop", int(rec["instance"])).family
     assert set(np.unique(rec["segmentation"])) <= {0, 1, 2}
     # Invalid pixels are all-zero rows; valid ones are in front of the camera.
     valid = np.any(rec["pc"] != 0, axis=1)
@@ -113,6 +116,7 @@ def test_validation_catches_wrong_ground_truth(laptop_records):
         "pivot off the axis": ("joint", lambda j: j + [[0, 0.02, 0.02, 0, 0, 0]], "pivot"),
         "scale wrong": ("part", lambda p: p + np.r_[np.zeros(12), 0.01, 0, 0], "scales"),
         "labels swapped": ("segmentation", lambda s: np.where(s > 0, 3 - s, 0).astype(s.dtype), "part"),
+        "family wrong": ("family", lambda f: np.array("hinge_bar"), "family"),
     }
     for name, (key, fn, word) in cases.items():
         report = validate(_perturbed(rec, key, fn))
@@ -126,6 +130,68 @@ def test_instances_of_train_test_and_val_are_disjoint():
     val = {int(r["instance"]) for r in generate_scans("scissors", 4, instances=2, split="val")}
     assert train == {0, 1} and test == {TEST_FIRST_INSTANCE, TEST_FIRST_INSTANCE + 1}
     assert val == {VAL_FIRST_INSTANCE, VAL_FIRST_INSTANCE + 1}
+
+
+@pytest.mark.parametrize("category", ALL)
+def test_train_val_test_show_training_families_and_test_families_only_held_out(category):
+    families = category_families(category)
+    train = {f.name for f in family_pool(families, False)}
+    held = {f.name for f in family_pool(families, True)}
+    assert not train & held
+    for split in ("train", "val", "test"):
+        shown = {instance_family(category, scan_instance(split, i, 200)).name for i in range(2000)}
+        assert shown == train, split
+    shown = {instance_family(category, scan_instance("test-families", i, 20)).name for i in range(200)}
+    assert shown == held
+
+
+@pytest.mark.parametrize("category", ["drawer", "safe"])
+def test_scans_record_their_family(category, tmp_path):
+    held = {f.name for f in family_pool(category_families(category), True)}
+    for split in ("train", "test-families"):
+        paths = generate_dataset(category, 4, tmp_path, seed=1, split=split, instances=4)
+        for path in paths:
+            scan = read_scan(path)
+            family = scan.extras["family"]
+            assert (family in held) == (split == "test-families"), (split, family)
+            assert family == build_object(category, scan.extras["instance"]).family
+            assert (scan.extras["instance"] >= TEST_FAMILIES_FIRST_INSTANCE) == (split == "test-families")
+            assert validate_file(path).ok
+
+
+def test_flying_pixels_keep_the_label_of_the_nearer_surface():
+    """A point far off the surface its label names lies behind that surface along its ray (pulled
+    towards a farther surface, a flying pixel), never in front, and on a depth edge."""
+    import open3d as o3d
+    import open3d.core as o3c
+
+    from opalign.data.generate.validate import interior_points
+
+    behind = 0
+    for index in range(3):
+        rec = generate_scan("drawer", index, instances=3, seed=4)
+        obj = build_object("drawer", int(rec["instance"]))
+        pc, seg = rec["pc"].astype(np.float64), rec["segmentation"]
+        pixels = np.flatnonzero(np.any(pc != 0, axis=1) & (rec["detection"] != 0))
+        inner = interior_points(pc[pixels], pixels, (480, 640))
+        for p in range(obj.num_parts):
+            mine = seg[pixels] == p + 1
+            R, t = rec["part"][p, :9].reshape(3, 3), rec["part"][p, 9:12]
+            scene = o3d.t.geometry.RaycastingScene()
+            scene.add_triangles(o3c.Tensor((obj.parts[p].vertices @ R.T + t).astype(np.float32)),
+                                o3c.Tensor(obj.parts[p].triangles.astype(np.uint32)))
+            dirs = render.pixel_directions()[pixels[mine]]
+            rays = np.concatenate([np.zeros_like(dirs), dirs], 1).astype(np.float32)
+            z_surface = scene.cast_rays(o3c.Tensor(rays))["t_hit"].numpy()  # directions have z = 1
+            z = pc[pixels[mine], 2]
+            hit = np.isfinite(z_surface)
+            # Noise grows with depth and, up to 2.5 times, at grazing incidence: allow 5 of its sigmas.
+            tol = 0.005 + 5 * 2.5 * render.SensorParams().sigma(z)
+            assert (z[hit] > z_surface[hit] - tol[hit]).all()  # never well in front of its own surface
+            far = hit & (z > z_surface + tol)
+            assert not (far & inner[mine]).any()  # flying pixels sit on depth edges
+            behind += int(far.sum())
+    assert behind > 20
 
 
 def test_same_arguments_same_scan_and_seed_changes_it(laptop_records):
@@ -233,6 +299,12 @@ def test_cli_generate(tmp_path):
                                      "--split", "train"])
     assert again.exit_code == 0
     assert [_digest(p) for p in paths] == [_digest(p) for p in scan_paths(tmp_path / "p")]
+
+    held = runner.invoke(generate, ["--category", "oven", "--num", "2", "--out", str(tmp_path / "h"),
+                                    "--split", "test-families"])
+    assert held.exit_code == 0, held.output
+    assert [read_scan(p).extras["family"] for p in scan_paths(tmp_path / "h", "oven", "test-families")] == \
+        ["double", "double"]
 
     bad = runner.invoke(generate, ["--category", "toaster", "--num", "1", "--out", str(tmp_path / "t")])
     assert bad.exit_code == 2 and "unknown category" in bad.output

@@ -176,3 +176,102 @@ def test_detection_mask_grows_the_object_and_punches_few_holes():
     assert (det & ~mask).sum() > 0.9 * (grown & ~mask).sum()  # the ring around it leaks in
     lost = (mask & ~det).sum()
     assert lost <= 4 * np.pi * 6**2
+
+
+def test_patch_field_is_the_normalised_bilinear_interpolation_of_its_grid():
+    """The fast gather at chosen pixels against scipy's interpolation of the whole image."""
+    from scipy.special import ndtr
+
+    patch = 8.0
+    pixels = np.random.default_rng(0).choice(R.H * R.W, 3000, replace=False)
+    fast = R.patch_field(np.random.default_rng(5), pixels, patch)
+    grid = np.random.default_rng(5).standard_normal((int(R.H / patch) + 2, int(R.W / patch) + 2))
+    v, u = np.divmod(pixels, R.W)
+    y, x = (v + 0.5) / patch, (u + 0.5) / patch
+    slow = ndimage.map_coordinates(grid, [y, x], order=1)
+    # The variance of a bilinear blend of unit normals: the sum of the squared weights.
+    a, b = y - np.floor(y), x - np.floor(x)
+    var = ((1 - a) ** 2 + a**2) * ((1 - b) ** 2 + b**2)
+    np.testing.assert_allclose(fast, ndtr(slow / np.sqrt(var)), atol=1e-9)
+
+
+def test_patch_field_is_uniform_at_every_pixel_and_smooth():
+    # A pixel on a grid node, one between nodes, one at a cell centre; many independent fields.
+    pixels = np.array([3 * R.W + 3, 100 * R.W + 205, 260 * R.W + 419])
+    values = np.stack([R.patch_field(np.random.default_rng(s), pixels, 8.0) for s in range(600)])
+    for q in (0.1, 0.25, 0.5, 0.9):
+        np.testing.assert_allclose((values < q).mean(0), q, atol=0.06)
+    # Neighbouring pixels agree far more than pixels a few patches apart.
+    row = R.patch_field(np.random.default_rng(1), 240 * R.W + np.arange(R.W), 8.0)
+    assert np.corrcoef(row[:-1], row[1:])[0, 1] > 0.9
+    assert abs(np.corrcoef(row[:-40], row[40:])[0, 1]) < 0.3
+
+
+def _wall(color, gloss: float = 0.0) -> M.Mesh:
+    """A 0.8 m square facing the camera at 0.8 m: it fills most of the image."""
+    return M.glossy(M.box((0.8, 0.8, 0.01), (0.0, 0.0, 0.805), color), gloss)
+
+
+@pytest.mark.parametrize("albedo, expected", [(0.0, 0.6), (0.06, 0.3), (0.2, 0.0), (0.9, 0.0)])
+def test_dark_surfaces_lose_returns_in_proportion_to_their_darkness(albedo, expected):
+    params = R.SensorParams(dark_albedo=0.12, dark_loss=(0.6, 0.6), gloss_loss=(0.0, 0.0))
+    wall = _wall((albedo,) * 3)
+    hits = R.raycast([wall], _no_plane(), nthreads=1)
+    surface = R.surface_at(hits, [wall], (0.5, 0.5, 0.5))
+    np.testing.assert_allclose(surface.albedo[hits.geometry == 0], albedo, atol=1e-6)
+    lost = R.material_loss(hits, surface, np.random.default_rng(2), params)
+    assert lost[hits.geometry == 0].mean() == pytest.approx(expected, abs=0.05)
+    assert not lost[hits.geometry < 0].any()
+
+
+def test_glossy_surfaces_saturate_facing_the_camera_and_reflect_away_obliquely():
+    params = R.SensorParams(dark_loss=(0.0, 0.0), gloss_loss=(0.5, 0.5), highlight_cos=0.985)
+    wall = _wall((0.7, 0.7, 0.7), gloss=0.8)
+    hits = R.raycast([wall], _no_plane(), nthreads=1)
+    surface = R.surface_at(hits, [wall], (0.5, 0.5, 0.5))
+    lost = R.material_loss(hits, surface, np.random.default_rng(3), params)
+    on = hits.geometry == 0
+    facing, oblique = on & (hits.cos_inc > 0.99), on & (hits.cos_inc < 0.97)
+    # Facing: the highlight (0.8) plus the reflection term, at most 1; obliquely 0.8 * 0.5 * (1 - cos).
+    assert lost[facing].mean() == pytest.approx(min(1.0, 0.8 + 0.8 * 0.5 * 0.005), abs=0.05)
+    expected = np.mean(0.8 * 0.5 * (1 - hits.cos_inc[oblique]))
+    assert lost[oblique].mean() == pytest.approx(expected, abs=0.03)
+    matte = R.material_loss(hits, R.Surface(surface.albedo, np.zeros_like(surface.gloss)), np.random.default_rng(3),
+                            params)
+    assert not matte.any()
+
+
+def test_table_leak_takes_the_table_rows_below_the_object():
+    rng = np.random.default_rng(4)
+    obj = np.zeros((R.H, R.W), bool)
+    obj[100:180, 200:300] = True
+    obj[150:260, 400:460] = True
+    table = rng.random((R.H, R.W)) < 0.7
+    table &= ~obj
+    rows = rng.integers(0, 25, R.W)
+    fast = R.table_leak(obj, table, rows)
+    slow = np.zeros_like(fast)
+    for u in range(R.W):
+        for v in np.flatnonzero(table[:, u]):
+            slow[v, u] = obj[max(v - rows[u], 0):v, u].any()
+    np.testing.assert_array_equal(fast, slow)
+    assert fast.any() and not (fast & ~table).any()
+
+
+def test_detection_mask_leaks_onto_the_table_below_the_object_only():
+    mask = np.zeros((R.H, R.W), bool)
+    mask[200:300, 250:400] = True
+    table = np.zeros((R.H, R.W), bool)
+    table[150:, 100:550] = True
+    table &= ~mask
+    params = R.SensorParams(dilation=(2, 2), holes=(0, 2, 6), table_leak=1.0, table_leak_rows=(10, 20))
+    det = R.detection_mask(mask.reshape(-1), np.random.default_rng(0), params, table.reshape(-1))
+    det = det.reshape(R.H, R.W).astype(bool)
+    ring = ndimage.binary_dilation(mask, np.ones((3, 3), bool), iterations=2)
+    extra = det & ~ring
+    assert extra.any() and not (extra & ~table).any()
+    rows, cols = np.nonzero(extra)
+    assert rows.min() >= 300 and rows.max() < 300 + 20 and cols.min() >= 250 and cols.max() < 400
+    never = R.SensorParams(dilation=(2, 2), holes=(0, 2, 6), table_leak=0.0)
+    det = R.detection_mask(mask.reshape(-1), np.random.default_rng(0), never, table.reshape(-1))
+    np.testing.assert_array_equal(det.reshape(R.H, R.W).astype(bool), ring)
