@@ -17,10 +17,11 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def run_generate_bench(category: str = "laptop", num: int = 40, workers: int = 2, seed: int = 0) -> dict:
-    """Generate ``num`` scans into a temporary folder and time it.
+def run_generate_bench(category: str = "laptop", num: int = 40, workers: int = 2, seed: int = 0,
+                       split: str = "train") -> dict:
+    """Generate ``num`` scans of ``split`` into a temporary folder and time it.
 
-    Returns a dict: category, num, workers; seconds (wall clock, worker start-up included);
+    Returns a dict: category, split, num, workers; seconds (wall clock, worker start-up included);
     scans_per_second (num / seconds); steady_scans_per_second (after the first file is written,
     so without process start-up and first imports); cpu_seconds_per_scan (CPU time of this
     process and its workers, start-up included: unlike wall time it does not grow when other
@@ -32,7 +33,7 @@ def run_generate_bench(category: str = "laptop", num: int = 40, workers: int = 2
     with tempfile.TemporaryDirectory(prefix="opalign-bench-generate-") as tmp:
         cpu0 = _cpu_seconds()
         start = time.perf_counter()
-        paths = generate_dataset(category, num, tmp, seed=seed, workers=workers,
+        paths = generate_dataset(category, num, tmp, seed=seed, split=split, workers=workers,
                                  on_progress=lambda _: stamps.append(time.perf_counter()))
         seconds = time.perf_counter() - start
         cpu = _cpu_seconds() - cpu0
@@ -40,6 +41,7 @@ def run_generate_bench(category: str = "laptop", num: int = 40, workers: int = 2
     steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 and stamps[-1] > stamps[0] else float("nan")
     return {
         "category": category,
+        "split": split,
         "num": num,
         "workers": workers,
         "seconds": seconds,
