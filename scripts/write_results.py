@@ -11,7 +11,9 @@ Every figure comes from a package command, listed under its table:
 - the label budget: each model calibrated again with the default stages on the first 1, 5
   and 100 labelled training scans (20 is the shipped model);
 - unseen objects: 300 scans of 30 more objects (`--split test --seed 2 --instances 50`, the
-  objects after the test split's first 20).
+  objects after the test split's first 20);
+- held-out shape families: 50 scans of 25 objects from the test split and from the
+  test-families split (`--split test-families`), with the current generator, per family too.
 
 Sections this script does not measure (the ICP baseline, the supervised previous release)
 are carried over verbatim from the docs/results.md it replaces. Evaluations already made under
@@ -21,6 +23,7 @@ are carried over verbatim from the docs/results.md it replaces. Evaluations alre
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shlex
 import shutil
@@ -33,7 +36,10 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent / "opalign"
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
 from opalign.categories import CATEGORIES  # noqa: E402
+from opalign.data.generate.objects import instance_family  # noqa: E402
 from opalign.eval.runner import format_summary  # noqa: E402
 
 BUDGETS = (1, 5, 20, 100)
@@ -42,6 +48,10 @@ SHIPPED_LABELS = 20
 #: not measure it again).
 SUPERVISED = "## Supervised: 20 labelled scans"
 CARRIED = (SUPERVISED, "## icp", "## Supervised: the previous release")
+#: The held-out-family comparison: scans and objects per category and split.
+FAMILY_SCANS, FAMILY_INSTANCES = 50, 25
+FAMILY_KEYS = (("IoU %", "miou_pct", 1, 1), ("rotation deg", "rot_err_deg", 2, 1), ("direction deg", "dir_err_deg", 2, 1),
+               ("parts 10deg10cm %", "part_rate_10", 1, 100), ("joints 10deg10cm %", "joint_rate_10", 1, 100))
 
 
 def run(args: list) -> None:
@@ -69,8 +79,9 @@ class Page:
         if self.force or not made.exists():
             run([BIN, *args])
 
-    def generated(self, category: str, split: str, num: int, seed: int, instances: int | None = None) -> Path:
-        folder = DATA / "scans" / f"{split}-{seed}" / category
+    def generated(self, category: str, split: str, num: int, seed: int, instances: int | None = None,
+                  name: str | None = None) -> Path:
+        folder = DATA / "scans" / (name or f"{split}-{seed}") / category
         args = ["generate", "--category", category, "--num", str(num), "--seed", str(seed), "--split", split,
                 "--workers", "2", "--out", folder] + (["--instances", str(instances)] if instances else [])
         self.commands.append(shown(args))
@@ -110,19 +121,100 @@ def mean(rows: list[dict], key: str) -> float:
     return statistics.mean(r[key] for r in rows)
 
 
-def compact_table(rows: dict[str, list[dict]], keys=(("IoU %", "miou_pct", 1), ("rotation deg", "rot_err_deg", 2),
-                                                       ("direction deg", "dir_err_deg", 2))) -> list[str]:
+def compact_table(rows: dict[str, list[dict]], keys=(("IoU %", "miou_pct", 1, 1), ("rotation deg", "rot_err_deg", 2, 1),
+                                                       ("direction deg", "dir_err_deg", 2, 1))) -> list[str]:
     """One row per category, a column group per setting: ``rows`` maps a setting to its nine
-    summaries in category order."""
+    summaries in category order; ``keys`` are (column label, summary key, digits, scale)."""
     names = list(rows)
-    lines = ["| category | " + " | ".join(f"{n}: {label}" for n in names for label, _, _ in keys) + " |",
+    lines = ["| category | " + " | ".join(f"{n}: {label}" for n in names for label, *_ in keys) + " |",
              "|---|" + "---|" * (len(names) * len(keys))]
     categories = [s["category"] for s in rows[names[0]]]
     for i, category in enumerate(categories):
-        cells = [f"{rows[n][i][key]:.{digits}f}" for n in names for _, key, digits in keys]
+        cells = [f"{rows[n][i][key] * scale:.{digits}f}" for n in names for _, key, digits, scale in keys]
         lines.append(f"| {category} | " + " | ".join(cells) + " |")
-    cells = [f"{mean(rows[n], key):.{digits}f}" for n in names for _, key, digits in keys]
+    cells = [f"{mean(rows[n], key) * scale:.{digits}f}" for n in names for _, key, digits, scale in keys]
     lines.append("| **mean** | " + " | ".join(f"**{c}**" for c in cells) + " |")
+    return lines
+
+
+def _per_scan_means(cell: str) -> float:
+    """The mean of a per_scan.csv cell of space-separated values (one per part or joint)."""
+    values = [float(v) for v in cell.split()]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def family_rows(category: str, eval_dir: Path) -> list[tuple]:
+    """(family, scans, IoU %, rotation deg, direction deg) per shape family of an evaluation's
+    per_scan.csv, in the order the families first appear; scans that failed are left out."""
+    by_family: dict[str, list] = {}
+    with open(eval_dir / "per_scan.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            if not row["miou"]:
+                continue
+            instance = int(Path(row["scan"]).parts[-4])  # .../<split>/<instance>/0/input_2/<index>.npz
+            by_family.setdefault(instance_family(category, instance).name, []).append(
+                (100 * float(row["miou"]), _per_scan_means(row["rot_err_deg"]), _per_scan_means(row["dir_err_deg"])))
+    return [(family, len(v), *np.nanmean(np.array(v), axis=0)) for family, v in by_family.items()]
+
+
+def family_table(categories: list[str], rows: dict[str, list[list[tuple]]]) -> list[str]:
+    """One row per (category, split, family): ``rows`` maps a split to its per-category lists of
+    :func:`family_rows`."""
+    lines = ["| category | split | family | scans | IoU % | rotation deg | direction deg |", "|---|---|---|---|---|---|---|"]
+    for i, category in enumerate(categories):
+        for split, per_category in rows.items():
+            for family, n, iou, rotation, direction in per_category[i]:
+                lines.append(f"| {category} | {split} | {family} | {n} | {iou:.1f} | {rotation:.2f} | {direction:.2f} |")
+    return lines
+
+
+def made_before_families(folder: Path) -> bool:
+    """Whether the scans under ``folder`` come from the generator before its shape families (their
+    files have no ``family`` key)."""
+    first = next(folder.rglob("*.npz"), None)
+    if first is None:
+        return False
+    with np.load(first, allow_pickle=False) as archive:
+        return "family" not in archive.files
+
+
+def families_section(categories, usual, held, usual_rows, held_rows, first_test: Path) -> list[str]:
+    """The "Held-out shape families" section: the summaries of both splits per category, their
+    ratio, and the per-family breakdown."""
+    ratio = mean(held, "rot_err_deg") / mean(usual, "rot_err_deg")
+    flat = [(c, *row) for c, rows in zip(categories, held_rows) for row in rows]
+    worst = max(flat, key=lambda r: r[4])
+    best = min(flat, key=lambda r: r[4])
+    lines = [
+        "## Held-out shape families",
+        "",
+        "The generator builds each category from several shape families ([data](data.md#shape-families)).",
+        "The test-families split shows only families that the train, val and test splits never use.",
+        "It stands in for objects that someone else modelled.",
+        f"Both splits here: {FAMILY_SCANS} scans of {FAMILY_INSTANCES} objects per category, from the current generator.",
+        "",
+    ]
+    if made_before_families(first_test):
+        lines += [
+            "The shipped models were trained on the generator as it was before the shape families.",
+            "It had one construction per category, and no losses on dark or glossy parts or table leak.",
+            "The first table on this page was measured on that generator's test split.",
+            "So the test split below is already wider than the models' training data.",
+            "",
+        ]
+    lines += [
+        *compact_table({"test": usual, "test-families": held}, keys=FAMILY_KEYS),
+        "",
+        f"Mean part rotation: {mean(held, 'rot_err_deg'):.2f} deg on test-families, "
+        f"{mean(usual, 'rot_err_deg'):.2f} deg on test ({ratio:.2f} times).",
+        f"Best held-out family by rotation: {best[0]} {best[1]} ({best[4]:.1f} deg).",
+        f"Worst: {worst[0]} {worst[1]} ({worst[4]:.1f} deg).",
+        "",
+        "By family (errors are means over the family's scans):",
+        "",
+        *family_table(categories, {"test": usual_rows, "test-families": held_rows}),
+        "",
+    ]
     return lines
 
 
@@ -163,6 +255,7 @@ def main() -> None:
     page = Page(args.force)
     categories = args.categories.split(",")
     shipped, paper, unseen, supervised = [], [], [], []
+    usual, held, usual_rows, held_rows = [], [], [], []
     budget = {n: [] for n in BUDGETS}
     for category in categories:
         test = page.generated(category, "test", 200, 0)
@@ -177,10 +270,16 @@ def main() -> None:
         if args.supervised:
             supervised.append(page.evaluated(page.calibrated(category, train, SHIPPED_LABELS, "supervised"), test,
                                              f"supervised/{category}"))
-    write(categories, shipped, paper, budget, unseen, supervised, page.commands)
+        for split, summaries, rows in (("test", usual, usual_rows), ("test-families", held, held_rows)):
+            data = page.generated(category, split, FAMILY_SCANS, 0, instances=FAMILY_INSTANCES,
+                                  name=f"families-{split}-0")
+            summaries.append(page.evaluated(category, data, f"families-{split}/{category}"))
+            rows.append(family_rows(category, DATA / "eval" / f"families-{split}" / category))
+    families = families_section(categories, usual, held, usual_rows, held_rows, DATA / "scans" / "test-0")
+    write(categories, shipped, paper, budget, unseen, supervised, families, page.commands)
 
 
-def write(categories, shipped, paper, budget, unseen, supervised, commands) -> None:
+def write(categories, shipped, paper, budget, unseen, supervised, families, commands) -> None:
     path = ROOT / "docs" / "results.md"
     carried = carried_sections(path)
     if supervised:
@@ -220,7 +319,7 @@ def write(categories, shipped, paper, budget, unseen, supervised, commands) -> N
         "",
         "The same networks, calibrated with the default stages on the first N labelled training scans.",
         "",
-        *compact_table({f"{n} scans": budget[n] for n in BUDGETS}, keys=(("rotation deg", "rot_err_deg", 2),)),
+        *compact_table({f"{n} scans": budget[n] for n in BUDGETS}, keys=(("rotation deg", "rot_err_deg", 2, 1),)),
         "",
         "| labelled scans | " + " | ".join(str(n) for n in BUDGETS) + " |",
         "|---|" + "---|" * len(BUDGETS),
@@ -233,6 +332,7 @@ def write(categories, shipped, paper, budget, unseen, supervised, commands) -> N
         "",
         format_summary(unseen),
         "",
+        *families,
         "## Frame agreement while training",
         "",
         "The label-free signal training prints: how well the clouds agree on where the camera was,",

@@ -34,3 +34,20 @@ def test_the_carried_sections_are_kept_verbatim_and_others_dropped(tmp_path):
                     "## Supervised: the previous release\n\nold supervised\n\n## Commands\n\n```\nx\n```\n")
     assert script.carried_sections(page) == ["## icp\n\nthe icp table", "## Supervised: the previous release\n\nold supervised"]
     assert script.carried_sections(tmp_path / "absent.md") == []
+
+
+def test_family_rows_group_the_per_scan_errors_by_the_instance_s_family(tmp_path):
+    script = _script()
+    rows = ["scan,miou,part_iou,rot_err_deg,trans_err_m,dir_err_deg,pivot_err_m,permutation,predict_ms"]
+    for instance, iou, rotations, direction in ((3000000, 0.8, "10 20", "4"), (3000001, 0.6, "30 50", "8"),
+                                                (3000002, 0.7, "20 40", "6")):
+        rows.append(f"/d/drawer_output/test-families/{instance}/0/input_2/000000.npz,{iou},x,{rotations},x,{direction},"
+                    f",0 1,5")
+    rows.append("/d/drawer_output/test-families/3000003/0/input_2/000001.npz,,,,,,,,")  # a failed scan
+    (tmp_path / "per_scan.csv").write_text("\n".join(rows) + "\n")
+    out = script.family_rows("drawer", tmp_path)
+    assert [(family, n) for family, n, *_ in out] == [("kitchen_base", 2), ("tool_chest", 1)]
+    family, n, iou, rotation, direction = out[0]
+    assert (iou, rotation, direction) == (75.0, 22.5, 5.0)
+    table = script.family_table(["drawer"], {"test-families": [out]})
+    assert table[2] == "| drawer | test-families | kitchen_base | 2 | 75.0 | 22.50 | 5.00 |"

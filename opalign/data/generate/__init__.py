@@ -5,13 +5,14 @@
     for record in generate_scans("oven", 10, split="test"): ...          # in memory
     assert validate(record).ok
 
-Modules: ``meshes`` (primitives), ``objects`` (one procedural model per category), ``render``
+Modules: ``meshes`` (primitives), ``objects`` (shape families of each category), ``render``
 (camera, raycasting, sensor effects), ``dataset`` (scans, ground truth, files), ``validate``
 (independent re-derivation of the ground truth), ``figures`` (pictures for the docs).
 """
 
 from .dataset import (
     SCANS_PER_INSTANCE,
+    TEST_FAMILIES_FIRST_INSTANCE,
     TEST_FIRST_INSTANCE,
     VAL_FIRST_INSTANCE,
     default_instances,
@@ -31,6 +32,7 @@ __all__ = [
     "JointModel",
     "SCANS_PER_INSTANCE",
     "SensorParams",
+    "TEST_FAMILIES_FIRST_INSTANCE",
     "TEST_FIRST_INSTANCE",
     "VAL_FIRST_INSTANCE",
     "ValidationReport",

@@ -14,7 +14,7 @@ import numpy as np
 from ...categories import get_category
 from . import render
 from .dataset import _raycast_view, sample_view, world_from_canon
-from .objects import build_object
+from .objects import HELD_OUT_FIRST_INSTANCE, build_object, category_families, family_pool
 
 PART_COLORS = np.array([[0.12, 0.47, 0.71], [1.0, 0.5, 0.05], [0.17, 0.63, 0.17]])
 
@@ -47,8 +47,17 @@ def instance_images(category: str, instance: int, azimuth: float = 30.0, elevati
     return img[r0:r1, c0:c1], lab[r0:r1, c0:c1]
 
 
-def category_figure(category: str, path, instances=(0, 1, 2, 3, 4), dpi: int = 80) -> Path:
-    """Write a PNG of several instances of ``category`` (colour row, part-label row) to ``path``."""
+def family_instances(category: str) -> tuple[int, ...]:
+    """The first instance id of each shape family of ``category``: training families, then held-out."""
+    families = category_families(category)
+    return (*range(len(family_pool(families, False))),
+            *(HELD_OUT_FIRST_INSTANCE + i for i in range(len(family_pool(families, True)))))
+
+
+def category_figure(category: str, path, instances=None, dpi: int = 80) -> Path:
+    """Write a PNG of several instances of ``category`` (colour row, part-label row) to ``path``;
+    by default one of each shape family (:func:`family_instances`)."""
+    instances = family_instances(category) if instances is None else instances
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,7 +74,8 @@ def category_figure(category: str, path, instances=(0, 1, 2, 3, 4), dpi: int = 8
         parts = np.where(lab[..., None] >= 0, PART_COLORS[np.clip(lab, 0, 2)] * 255, img * 0.35 + 160)
         axes[0, k].imshow(img)
         axes[1, k].imshow(parts.astype(np.uint8))
-        axes[0, k].set_title(f"{category} #{inst}", fontsize=10)
+        held = " (held out)" if inst >= HELD_OUT_FIRST_INSTANCE else ""
+        axes[0, k].set_title(f"{obj.family}{held}", fontsize=10)
         for ax in axes[:, k]:
             ax.set_axis_off()
     names = ", ".join(f"{i} {name}" for i, name in enumerate(cat.parts))

@@ -58,7 +58,7 @@ def test_record_layout(laptop_records):
 
 @pytest.mark.parametrize("category", ALL)
 def test_validation_passes(category):
-    for i, split in enumerate(["train", "train", "train", "test", "test"]):
+    for i, split in enumerate(["train", "train", "train", "test", "test-families"]):
         rec = generate_scan(category, i, instances=3, seed=11, split=split)
         report = validate(rec)
         assert report.ok, report.problems
@@ -315,7 +315,11 @@ def test_cli_generate(tmp_path):
 def test_figures_draw_the_object(tmp_path):
     import matplotlib.image as mpimg
 
-    from opalign.data.generate.figures import category_figure, instance_images, scan_figure
+    from opalign.data.generate.figures import category_figure, family_instances, instance_images, scan_figure
+
+    families = category_families("drawer")
+    assert [build_object("drawer", i).family for i in family_instances("drawer")] == \
+        [f.name for f in family_pool(families, False) + family_pool(families, True)]
 
     img, labels = instance_images("oven", 0)
     assert img.dtype == np.uint8 and img.shape[:2] == labels.shape
