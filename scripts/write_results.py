@@ -168,23 +168,23 @@ def family_table(categories: list[str], rows: dict[str, list[list[tuple]]]) -> l
     return lines
 
 
-def made_before_families(folder: Path) -> bool:
-    """Whether the scans under ``folder`` come from the generator before its shape families (their
-    files have no ``family`` key)."""
-    first = next(folder.rglob("*.npz"), None)
-    if first is None:
-        return False
-    with np.load(first, allow_pickle=False) as archive:
-        return "family" not in archive.files
+def part_iou(eval_dir: Path, part: int) -> float:
+    """The mean IoU (%) of GT part ``part`` over an evaluation's scans that did not fail."""
+    with open(eval_dir / "per_scan.csv", newline="") as fh:
+        values = [float(row["part_iou"].split()[part]) for row in csv.DictReader(fh) if row["part_iou"]]
+    return 100 * float(np.mean(values))
 
 
-def families_section(categories, usual, held, usual_rows, held_rows, first_test: Path) -> list[str]:
+def families_section(categories, usual, held, usual_rows, held_rows, drawer_iou) -> list[str]:
     """The "Held-out shape families" section: the summaries of both splits per category, their
-    ratio, and the per-family breakdown."""
+    ratio, the per-family breakdown; ``drawer_iou`` is the moving drawer's IoU (%) on
+    test-families, or None without drawers."""
     ratio = mean(held, "rot_err_deg") / mean(usual, "rot_err_deg")
     flat = [(c, *row) for c, rows in zip(categories, held_rows) for row in rows]
     worst = max(flat, key=lambda r: r[4])
     best = min(flat, key=lambda r: r[4])
+    within = [u["category"] for u, h in zip(usual, held) if h["rot_err_deg"] <= 1.5 * u["rot_err_deg"]]
+    beyond = [u["category"] for u, h in zip(usual, held) if h["rot_err_deg"] > 1.5 * u["rot_err_deg"]]
     lines = [
         "## Held-out shape families",
         "",
@@ -193,22 +193,26 @@ def families_section(categories, usual, held, usual_rows, held_rows, first_test:
         "It stands in for objects that someone else modelled.",
         f"Both splits here: {FAMILY_SCANS} scans of {FAMILY_INSTANCES} objects per category, from the current generator.",
         "",
-    ]
-    if made_before_families(first_test):
-        lines += [
-            "The shipped models were trained on the generator as it was before the shape families.",
-            "It had one construction per category, and no losses on dark or glossy parts or table leak.",
-            "The first table on this page was measured on that generator's test split.",
-            "So the test split below is already wider than the models' training data.",
-            "",
-        ]
-    lines += [
+        # Revise these lines when the shipped models are retrained on the current generator.
+        "The shipped models were trained on the generator as it was before the shape families.",
+        "That generator had one construction per category, and no losses on dark or glossy parts or table leak.",
+        "The sections above were measured on its test scans.",
+        "So even the test split here is wider than the models' training data.",
+        "",
         *compact_table({"test": usual, "test-families": held}, keys=FAMILY_KEYS),
         "",
         f"Mean part rotation: {mean(held, 'rot_err_deg'):.2f} deg on test-families, "
         f"{mean(usual, 'rot_err_deg'):.2f} deg on test ({ratio:.2f} times).",
+        f"Within 1.5 times the test split's part rotation: {', '.join(within) or 'none'}.",
+        f"Beyond it: {', '.join(beyond) or 'none'}.",
         f"Best held-out family by rotation: {best[0]} {best[1]} ({best[4]:.1f} deg).",
         f"Worst: {worst[0]} {worst[1]} ({worst[4]:.1f} deg).",
+    ]
+    if drawer_iou is not None:
+        drawer = held[categories.index("drawer")]
+        lines.append(f"Drawers on test-families: the moving drawer's IoU is {drawer_iou:.1f} %, "
+                     f"its joint direction {drawer['dir_err_deg']:.1f} deg off.")
+    lines += [
         "",
         "By family (errors are means over the family's scans):",
         "",
@@ -275,7 +279,8 @@ def main() -> None:
                                   name=f"families-{split}-0")
             summaries.append(page.evaluated(category, data, f"families-{split}/{category}"))
             rows.append(family_rows(category, DATA / "eval" / f"families-{split}" / category))
-    families = families_section(categories, usual, held, usual_rows, held_rows, DATA / "scans" / "test-0")
+    drawer_iou = part_iou(DATA / "eval" / "families-test-families" / "drawer", 1) if "drawer" in categories else None
+    families = families_section(categories, usual, held, usual_rows, held_rows, drawer_iou)
     write(categories, shipped, paper, budget, unseen, supervised, families, page.commands)
 
 

@@ -157,7 +157,8 @@ def _wire(instance: int, r: ShapeRng) -> ArticulatedObject:
                                     color=steel, closed=True, up=(0.0, 1.0, 0.0), k=6), METAL_GLOSS))
     step = r.integer(2, 4)
     for i in range(0, k, step):  # uprights from the bottom ring to the top ring
-        path = np.stack([M.place(bottom[i:i + 1], 0.0, "y", (0, 0, 0))[0], M.place(top[i:i + 1], height, "y", (0, 0, 0))[0]])
+        path = np.stack([M.place(bottom[i:i + 1], 0.0, "y", (0, 0, 0))[0],
+                         M.place(top[i:i + 1], height, "y", (0, 0, 0))[0]])
         body.append(M.glossy(M.tube(path, wire, color=steel, k=6), METAL_GLOSS))
     grid = r.integer(5, 10)
     for x in np.linspace(-width / 2, width / 2, grid + 2)[1:-1]:  # the bottom grid, across z

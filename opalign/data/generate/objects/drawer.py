@@ -272,7 +272,8 @@ def _tool_chest(instance: int, r: ShapeRng) -> ArticulatedObject:
             for sz in (-1, 1):
                 x, z = sx * (width / 2 - 0.06), sz * (depth / 2 - 0.06)
                 body.append(M.box((0.05, 0.03, 0.05), (x, wheel_h - 0.015, z), steel))
-                body.append(M.cylinder((wheel_h - 0.03) / 2, 0.03, "x", (x, (wheel_h - 0.03) / 2, z), (0.05, 0.05, 0.05), 16))
+                body.append(M.cylinder((wheel_h - 0.03) / 2, 0.03, "x", (x, (wheel_h - 0.03) / 2, z),
+                                       (0.05, 0.05, 0.05), 16))
     else:
         body += feet(width, depth, wheel_h, (0.05, 0.05, 0.05), r, inset=0.03)
     cells, dividers = _rows(-width / 2 + panel, width / 2 - panel, base + panel, height - lid_t, heights,

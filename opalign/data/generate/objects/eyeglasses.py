@@ -132,7 +132,8 @@ FAMILIES = (
     Family("acetate", partial(_glasses, style="acetate"), "thick acetate frames, round to rectangular"),
     Family("metal", partial(_glasses, style="metal"), "thin metal wire frames, nose pads"),
     Family("rimless", partial(_glasses, style="rimless"), "rimless: lenses held by the bridge and end pieces"),
-    Family("browline", partial(_glasses, style="browline"), "browline: a thick acetate brow over a thin metal lower rim"),
-    Family("wrap", partial(_glasses, style="wrap"), "sport wraparound: each lens turned back around the face, thick rims",
-           held_out=True),
+    Family("browline", partial(_glasses, style="browline"),
+           "browline: a thick acetate brow over a thin metal lower rim"),
+    Family("wrap", partial(_glasses, style="wrap"),
+           "sport wraparound: each lens turned back around the face, thick rims", held_out=True),
 )

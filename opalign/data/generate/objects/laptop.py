@@ -149,10 +149,12 @@ def _chunky(instance: int, r: ShapeRng) -> ArticulatedObject:
     barrel_r = t_lid * 0.6
     for sx in (-1, 1):
         base.append(M.cylinder(barrel_r, width * r.u(0.1, 0.2), "x",
-                               (sx * width * r.u(0.25, 0.35), y_top, -depth / 2 + barrel_r * 0.4), shade(body, 0.6), 16))
+                               (sx * width * r.u(0.25, 0.35), y_top, -depth / 2 + barrel_r * 0.4),
+                               shade(body, 0.6), 16))
     for sx in (-1, 1):
         for sz in (-1, 1):
-            base.append(M.cylinder(0.006, feet, "y", (sx * width * 0.4, feet / 2, sz * depth * 0.38), (0.1, 0.1, 0.1), 10))
+            base.append(M.cylinder(0.006, feet, "y", (sx * width * 0.4, feet / 2, sz * depth * 0.38),
+                                   (0.1, 0.1, 0.1), 10))
     lid = _screen_lid(r, width, t_lid, depth * r.u(0.96, 0.99), roundness, y_top, -depth / 2, body, bezel=(0.78, 0.86))
     hinge = ((0.0, y_top, -depth / 2), (-1.0, 0.0, 0.0), (0.35, 2.4))
     return finish("laptop", instance, [base, lid], [hinge])
@@ -182,8 +184,8 @@ def _hinge_bar(instance: int, r: ShapeRng) -> ArticulatedObject:
     base += _keys(r, kb_w, kb_d, kb_z, y_top, r.u(0.001, 0.002), r.color(((0.05, 0.05, 0.05),)), cols=(17, 19))
     for sx in (-1, 1):  # side vents: dark slats standing out of the side faces
         for k in range(r.integer(4, 8)):
-            base.append(M.box((0.002, t_base * 0.5, 0.006), (sx * width / 2, feet + t_base * 0.5,
-                                                          -depth / 2 + 2 * bar_r + 0.02 + k * 0.012), (0.03, 0.03, 0.03)))
+            z = -depth / 2 + 2 * bar_r + 0.02 + k * 0.012
+            base.append(M.box((0.002, t_base * 0.5, 0.006), (sx * width / 2, feet + t_base * 0.5, z), (0.03,) * 3))
     base.append(M.box((width * 0.6, 0.002, 0.004), (0.0, feet + t_base * 0.15, depth / 2 - 0.001), accent))
     for sx in (-1, 1):
         for sz in (-1, 1):

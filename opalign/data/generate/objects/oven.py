@@ -94,8 +94,8 @@ def _oven(instance: int, r: ShapeRng, kind: str) -> ArticulatedObject:
         knobs = r.integer(2, 6) if kind != "countertop" else 0
         for k in range(knobs):
             x = -width / 2 + width * (k + 0.5) / knobs * 0.8 + width * 0.1
-            body.append(M.glossy(M.cylinder(top * 0.22, 0.02, "z", (x, height - top / 2, front + 0.01), steel, 20, 0.003),
-                                 METAL_GLOSS))
+            knob = M.cylinder(top * 0.22, 0.02, "z", (x, height - top / 2, front + 0.01), steel, 20, 0.003)
+            body.append(M.glossy(knob, METAL_GLOSS))
         if r.chance(0.6):
             body.append(M.glossy(M.box((width * 0.15, top * 0.4, 0.004), (0.0, height - top / 2, front + 0.002),
                                        DARK_GLASS), GLASS_GLOSS))

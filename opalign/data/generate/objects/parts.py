@@ -89,8 +89,8 @@ def handle_meshes(h: Handle, centre, front_w: float, front_h: float, vertical: b
             ring = M.arc((x, y, z + 0.0005), length / 2, h.stand_off, 0.0, np.pi, "y", 16)
         t = h.radius
         profile = np.array([[-t * 0.8, -t * 1.2], [t * 0.8, -t * 1.2], [t * 0.8, t * 1.2], [-t * 0.8, t * 1.2]])
-        return [M.glossy(M.tube(ring, profile=profile, color=h.color, up=(1.0, 0.0, 0.0) if vertical else (0.0, 1.0, 0.0)),
-                         h.gloss)]
+        up = (1.0, 0.0, 0.0) if vertical else (0.0, 1.0, 0.0)
+        return [M.glossy(M.tube(ring, profile=profile, color=h.color, up=up), h.gloss)]
     if h.kind == "edge":
         # A lip along the front's top edge (or its free side): an L of two thin plates.
         if vertical:

@@ -120,12 +120,13 @@ def _microwave(instance: int, r: ShapeRng) -> ArticulatedObject:
     front = depth / 2
     px = width / 2 - panel_w / 2
     box.append(M.box((panel_w - 0.004, height - 0.004, door_t), (px, feet_h + height / 2, front + door_t / 2), color))
-    box.append(M.glossy(M.box((panel_w * 0.7, height * 0.12, 0.003), (px, feet_h + height * 0.82, front + door_t + 0.0015),
-                              DARK_GLASS), GLASS_GLOSS))
+    z_panel = front + door_t + 0.0015
+    box.append(M.glossy(M.box((panel_w * 0.7, height * 0.12, 0.003), (px, feet_h + height * 0.82, z_panel), DARK_GLASS),
+                        GLASS_GLOSS))
     for i in range(r.integer(2, 4)):
         for j in range(3):
             box.append(M.box((panel_w * 0.18, height * 0.06, 0.003),
-                             (px + (j - 1) * panel_w * 0.25, feet_h + height * (0.65 - 0.1 * i), front + door_t + 0.0015),
+                             (px + (j - 1) * panel_w * 0.25, feet_h + height * (0.65 - 0.1 * i), z_panel),
                              shade(color, 0.7)))
     if r.chance(0.5):
         box.append(M.cylinder(panel_w * 0.18, 0.015, "z", (px, feet_h + height * 0.25, front + door_t + 0.0075),
@@ -188,8 +189,8 @@ def _cupboard(instance: int, r: ShapeRng) -> ArticulatedObject:
         if r.chance(0.3):  # a raised panel
             meshes.append(M.prism((dw * 0.75, dh * 0.8, 0.006), "z", 30.0, 0.003, (cx, cy, z_back + door_t + 0.003),
                                   shade(front, 0.95), 32))
-        meshes += handle_meshes(handle, (cx - sign * (dw / 2 - 0.04), cy + dh * (0.0 if tall else 0.2), z_back + door_t),
-                                dw, min(dh * 0.4, 0.3), vertical=True)
+        grip = (cx - sign * (dw / 2 - 0.04), cy + dh * (0.0 if tall else 0.2), z_back + door_t)
+        meshes += handle_meshes(handle, grip, dw, min(dh * 0.4, 0.3), vertical=True)
         if d == moving:
             door, pivot = meshes, (edge, sign)
         else:
@@ -209,8 +210,8 @@ def _lockers(instance: int, r: ShapeRng) -> ArticulatedObject:
     if base_h > 0:
         box += plinth(width, depth, base_h, 0.0, shade(paint, 0.5), -depth / 2)
     for k in range(1, n):
-        box.append(M.box((panel, height - base_h - 2 * panel, depth - panel), (-width / 2 + k * unit_w, base_h + (height - base_h) / 2,
-                                                                             panel / 2), paint))
+        box.append(M.box((panel, height - base_h - 2 * panel, depth - panel),
+                         (-width / 2 + k * unit_w, base_h + (height - base_h) / 2, panel / 2), paint))
     shelf_y = height - r.u(0.2, 0.35)
     box.append(M.box((width - 2 * panel, panel, depth - panel), (0.0, shelf_y, panel / 2), paint))
     door_t, gap = 0.015, 0.003
@@ -228,7 +229,8 @@ def _lockers(instance: int, r: ShapeRng) -> ArticulatedObject:
             for s_ in range(r.integer(3, 6)):
                 meshes.append(M.box((dw * 0.5, 0.006, 0.002), (cx, y + (s_ - 2) * 0.02, depth / 2 + 0.001),
                                     (0.05, 0.05, 0.05)))
-        meshes += handle_meshes(handle, (cx - sign * (dw / 2 - 0.04), cy + dh * 0.05, depth / 2), dw, 0.25, vertical=True)
+        meshes += handle_meshes(handle, (cx - sign * (dw / 2 - 0.04), cy + dh * 0.05, depth / 2), dw, 0.25,
+                                vertical=True)
         if k == moving:
             door, pivot_x = meshes, edge
         else:
@@ -273,7 +275,8 @@ def _fridge(instance: int, r: ShapeRng) -> ArticulatedObject:
                                   (0.55, 0.6, 0.6)), GLASS_GLOSS))
     crisper_h = (hi - lo) * 0.18
     box.append(M.tray((width - 2 * wall - 0.01, crisper_h, shelf_d), "y", 0.004, 0.004, 40.0,
-                      (0.0, lo + crisper_h / 2, -depth / 2 + wall + shelf_d / 2), (0.75, 0.8, 0.8), (0.7, 0.75, 0.75), 24))
+                      (0.0, lo + crisper_h / 2, -depth / 2 + wall + shelf_d / 2), (0.75, 0.8, 0.8),
+                      (0.7, 0.75, 0.75), 24))
     box += feet(width, body_d, feet_h, (0.1, 0.1, 0.1), r, inset=0.05, z_centre=z0)
     sign = 1.0 if r.chance(0.5) else -1.0
     handle = draw_handle(r, ("bar", "edge", "recess"), scale=2.0, color=r.color(METAL) if steel else shade(color, 0.8))

@@ -149,9 +149,9 @@ def _trunk(instance: int, r: ShapeRng) -> ArticulatedObject:
     lid = [M.extrude(outline, -length / 2, length / 2, "x", color=wood),
            M.box((length - 0.03, 0.002, width - 0.03), (0.0, h_body - 0.001, 0.0), lining)]
     for x in np.linspace(-length / 2 + 0.06, length / 2 - 0.06, r.integer(2, 4)):
-        path = np.concatenate([[(x, h_body, -width / 2 - 0.006)], np.stack(
-            [np.full(17, x), h_body + 0.02 + (dome + 0.006) * np.sin(ang), (width / 2 + 0.006) * np.cos(ang)], -1)[::-1],
-            [(x, h_body, width / 2 + 0.006)]])
+        over = np.stack([np.full(17, x), h_body + 0.02 + (dome + 0.006) * np.sin(ang),
+                         (width / 2 + 0.006) * np.cos(ang)], -1)[::-1]  # over the dome, back to front
+        path = np.concatenate([[(x, h_body, -width / 2 - 0.006)], over, [(x, h_body, width / 2 + 0.006)]])
         lid.append(M.tube(path, profile=np.array([[-0.003, -0.02], [0.003, -0.02], [0.003, 0.02], [-0.003, 0.02]]),
                           color=batten, up=(1.0, 0.0, 0.0)))
         for sz in (-1, 1):  # on the front and back walls only: the inside stays open
