@@ -183,6 +183,7 @@ def families_section(categories, usual, held, usual_rows, held_rows, drawer_iou)
     flat = [(c, *row) for c, rows in zip(categories, held_rows) for row in rows]
     worst = max(flat, key=lambda r: r[4])
     best = min(flat, key=lambda r: r[4])
+    hardest = max(((c, *row) for c, rows in zip(categories, usual_rows) for row in rows), key=lambda r: r[4])
     within = [u["category"] for u, h in zip(usual, held) if h["rot_err_deg"] <= 1.5 * u["rot_err_deg"]]
     beyond = [u["category"] for u, h in zip(usual, held) if h["rot_err_deg"] > 1.5 * u["rot_err_deg"]]
     lines = [
@@ -207,6 +208,7 @@ def families_section(categories, usual, held, usual_rows, held_rows, drawer_iou)
         f"Beyond it: {', '.join(beyond) or 'none'}.",
         f"Best held-out family by rotation: {best[0]} {best[1]} ({best[4]:.1f} deg).",
         f"Worst: {worst[0]} {worst[1]} ({worst[4]:.1f} deg).",
+        f"On the test split, the hardest training family: {hardest[0]} {hardest[1]} ({hardest[4]:.1f} deg).",
     ]
     if drawer_iou is not None:
         drawer = held[categories.index("drawer")]
