@@ -63,15 +63,7 @@ def _classic(instance: int, r: ShapeRng) -> ArticulatedObject:
                                    (0.0, feet + t_base / 2, 0.0), body, well_color))
         if r.chance(0.65):
             key_color = r.color(((0.06, 0.06, 0.07), (0.9, 0.9, 0.9))) if r.chance(0.7) else shade(body, 0.8)
-            rows, cols = r.integer(5, 6), r.integer(13, 15)
-            pitch_x, pitch_z = kb_w / cols, kb_d / rows
-            key_h = well * 0.6
-            for i in range(rows):
-                for j in range(cols):
-                    cx = -kb_w / 2 + (j + 0.5) * pitch_x
-                    cz = kb_z - kb_d / 2 + (i + 0.5) * pitch_z
-                    base.append(M.box((pitch_x * 0.8, key_h, pitch_z * 0.8),
-                                      (cx, y_top - well + key_h / 2, cz), key_color))
+            base += _keys(r, kb_w, kb_d, kb_z, y_top - well, well * 0.6, key_color)
     else:
         base.append(M.prism((width, t_base, depth), "y", roundness, t_base * r.u(0.0, 0.3),
                             (0.0, feet + t_base / 2, 0.0), body))
