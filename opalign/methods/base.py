@@ -66,3 +66,7 @@ class Method(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(category={self.category!r})"
+
+
+# The prediction types are re-exported: a plugin implements Method and returns a Prediction.
+__all__ = ["JointEstimate", "Method", "NotFittedError", "PartPose", "Prediction"]
