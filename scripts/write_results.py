@@ -10,8 +10,6 @@ Every figure comes from a package command, listed under its table:
   on the same 20 labelled training scans;
 - the label budget: each model calibrated again with the default stages on the first 1, 5
   and 100 labelled training scans (20 is the shipped model);
-- unseen objects: 300 scans of 30 more objects (`--split test --seed 2 --instances 50`, the
-  objects after the test split's first 20);
 - held-out shape families: 50 scans of 25 objects from the test split and from the
   test-families split (`--split test-families`), with the current generator, per family too.
 
@@ -26,7 +24,6 @@ import argparse
 import csv
 import json
 import shlex
-import shutil
 import statistics
 import subprocess
 import sys
@@ -47,7 +44,7 @@ SHIPPED_LABELS = 20
 #: The sections carried over from the page this one replaces (the first where --supervised does
 #: not measure it again).
 SUPERVISED = "## Supervised: 20 labelled scans"
-CARRIED = (SUPERVISED, "## icp", "## Supervised: the previous release")
+CARRIED = (SUPERVISED, "## Supervised: the previous release")
 #: The held-out-family comparison: scans and objects per category and split.
 FAMILY_SCANS, FAMILY_INSTANCES = 50, 25
 FAMILY_KEYS = (("IoU %", "miou_pct", 1, 1), ("rotation deg", "rot_err_deg", 2, 1), ("direction deg", "dir_err_deg", 2, 1),
@@ -90,9 +87,10 @@ class Page:
             (folder / ".complete").touch()
         return folder
 
-    def evaluated(self, model, data: Path, name: str) -> dict:
+    def evaluated(self, model, data: Path, name: str, method: str = "opalign") -> dict:
         out = DATA / "eval" / name
-        self.once(["evaluate", "--model", model, "--data", data, "--out", out], out / "summary.json")
+        self.once(["evaluate", "--model", model, "--data", data, "--out", out]
+                  + (["--method", method] if method != "opalign" else []), out / "summary.json")
         return json.loads((out / "summary.json").read_text())
 
     def calibrated(self, category: str, train: Path, labelled: int, stages: str) -> Path:
@@ -101,20 +99,6 @@ class Page:
         self.once(["calibrate", "--model", category, "--data", train, "--labelled", str(labelled),
                    "--stages", stages, "--out", out], out)
         return out
-
-
-def unseen_objects(page: Page, category: str) -> Path:
-    """The 30 objects of the test split's seed-2 scans after the test split's first 20."""
-    every = page.generated(category, "test", 500, 2, instances=50)
-    folder = DATA / "scans" / "unseen" / category
-    if not (folder / ".complete").exists():
-        shutil.rmtree(folder, ignore_errors=True)
-        split = next(every.glob("*_output/test"))
-        kept = sorted(split.iterdir(), key=lambda p: int(p.name))[20:]
-        for instance in kept:
-            shutil.copytree(instance, folder / split.relative_to(every) / instance.name)
-        (folder / ".complete").touch()
-    return folder
 
 
 def mean(rows: list[dict], key: str) -> float:
@@ -260,7 +244,7 @@ def main() -> None:
     DATA = Path(args.data)
     page = Page(args.force)
     categories = args.categories.split(",")
-    shipped, paper, unseen, supervised = [], [], [], []
+    shipped, paper, supervised, icp = [], [], [], []
     usual, held, usual_rows, held_rows = [], [], [], []
     budget = {n: [] for n in BUDGETS}
     for category in categories:
@@ -272,7 +256,6 @@ def main() -> None:
         for n in BUDGETS:
             budget[n].append(shipped[-1] if n == SHIPPED_LABELS else page.evaluated(
                 page.calibrated(category, train, n, "default"), test, f"budget-{n}/{category}"))
-        unseen.append(page.evaluated(category, unseen_objects(page, category), f"unseen/{category}"))
         if args.supervised:
             supervised.append(page.evaluated(page.calibrated(category, train, SHIPPED_LABELS, "supervised"), test,
                                              f"supervised/{category}"))
@@ -281,12 +264,13 @@ def main() -> None:
                                   name=f"families-{split}-0")
             summaries.append(page.evaluated(category, data, f"families-{split}/{category}"))
             rows.append(family_rows(category, DATA / "eval" / f"families-{split}" / category))
+        icp.append(page.evaluated(category, DATA / "scans" / "families-test-0" / category, f"icp/{category}", "icp"))
     drawer_iou = part_iou(DATA / "eval" / "families-test-families" / "drawer", 1) if "drawer" in categories else None
     families = families_section(categories, usual, held, usual_rows, held_rows, drawer_iou)
-    write(categories, shipped, paper, budget, unseen, supervised, families, page.commands)
+    write(categories, shipped, paper, budget, supervised, families, icp, usual, page.commands)
 
 
-def write(categories, shipped, paper, budget, unseen, supervised, families, commands) -> None:
+def write(categories, shipped, paper, budget, supervised, families, icp, usual, commands) -> None:
     path = ROOT / "docs" / "results.md"
     carried = carried_sections(path)
     if supervised:
@@ -333,13 +317,14 @@ def write(categories, shipped, paper, budget, unseen, supervised, families, comm
         "| mean IoU % | " + " | ".join(f"{mean(budget[n], 'miou_pct'):.1f}" for n in BUDGETS) + " |",
         "| mean direction deg | " + " | ".join(f"{mean(budget[n], 'dir_err_deg'):.2f}" for n in BUDGETS) + " |",
         "",
-        "## Objects no split shows",
-        "",
-        "300 scans of 30 more objects per category, neither in training nor in the test split.",
-        "",
-        format_summary(unseen),
-        "",
         *families,
+        "## icp",
+        "",
+        f"The ICP baseline on the held-out-family section's test split ({FAMILY_SCANS} scans per category),",
+        "beside opalign as shipped on the same scans. Its templates are fitted on 120 labelled training scans.",
+        "",
+        *compact_table({"icp": icp, "opalign": usual}),
+        "",
         "## Frame agreement while training",
         "",
         "The label-free signal training prints: how well the clouds agree on where the camera was,",
