@@ -12,6 +12,7 @@ pivot (3) and the unit direction (3) in which a positive state opens the part.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import zlib
 from dataclasses import dataclass
@@ -35,6 +36,8 @@ MIN_PART_POINTS = 150  # a scan is redrawn until each part shows at least this m
 FILL_RANGE = (0.35, 0.70)  # fraction of the image width the object spans
 MAX_ATTEMPTS = 40
 VIEW_ONLY_ATTEMPTS = 8  # the first attempts redraw only the view, later ones the states too
+FLOOR_DROP = (0.65, 0.9)  # metres from the table top down to the floor, in scenes with a background
+WALL_GAP = (0.2, 1.0)  # metres from the table's far corner back to the wall
 
 _PLANE_COLORS = ((0.55, 0.4, 0.25), (0.7, 0.6, 0.45), (0.5, 0.5, 0.5), (0.8, 0.8, 0.78),
                  (0.3, 0.3, 0.32), (0.45, 0.5, 0.55))
@@ -146,8 +149,33 @@ def sample_view(obj: ArticulatedObject, vertices_world: np.ndarray, rng: np.rand
     return View(camera, float(lo[1]), plane_centre, half_size, plane_color, background)
 
 
-def _raycast_view(obj, states, view: View, nthreads: int):
-    """Raycast the posed object and the plane; returns hits, segmentation and the object pose."""
+def sample_background(view: View, rng: np.random.Generator) -> tuple[tuple[render.Plane, ...], np.ndarray]:
+    """A floor under the table and a wall behind it, unbounded, in the camera frame; and their
+    colours (2, 3) float32.
+
+    The floor lies FLOOR_DROP below the table top. The wall stands upright, facing the camera
+    (its normal is the horizontal direction from the table to the camera), WALL_GAP behind the
+    table's far corner, so it hides neither the table nor the object.
+    """
+    cam = view.camera
+    table_world = np.array([view.plane_centre[0], view.plane_height, view.plane_centre[1]])
+    floor_world = table_world - [0.0, rng.uniform(*FLOOR_DROP), 0.0]
+    facing = (cam.position_world - table_world) * [1.0, 0.0, 1.0]
+    facing /= np.linalg.norm(facing)
+    wall_world = table_world - facing * (np.sqrt(2.0) * view.plane_half_size + rng.uniform(*WALL_GAP))
+    side = np.cross([0.0, 1.0, 0.0], facing)
+    to_cam = cam.R_cam_world
+    floor = render.Plane(to_cam @ (floor_world - cam.position_world), to_cam[:, 1],
+                         np.stack([to_cam[:, 0], to_cam[:, 2]]), np.inf)
+    wall = render.Plane(to_cam @ (wall_world - cam.position_world), to_cam @ facing,
+                        np.stack([to_cam @ side, to_cam[:, 1]]), np.inf)
+    floor_color = np.asarray(_PLANE_COLORS[rng.integers(len(_PLANE_COLORS))], np.float32) * 0.8
+    return (floor, wall), np.stack([floor_color, view.background]).astype(np.float32)
+
+
+def _raycast_view(obj, states, view: View, nthreads: int, background: tuple[render.Plane, ...] = ()):
+    """Raycast the posed object and the plane (and the ``background`` planes, camera frame);
+    returns hits, segmentation and the object pose."""
     cam = view.camera
     R_cam_canon = cam.R_cam_world @ world_from_canon(obj)
     t_cam_canon = cam.t_cam_world
@@ -155,7 +183,7 @@ def _raycast_view(obj, states, view: View, nthreads: int):
     centre_world = np.array([view.plane_centre[0], view.plane_height, view.plane_centre[1]])
     plane = render.Plane(cam.R_cam_world @ (centre_world - cam.position_world), cam.R_cam_world[:, 1],
                          np.stack([cam.R_cam_world[:, 0], cam.R_cam_world[:, 2]]), view.plane_half_size)
-    hits = render.raycast(meshes_cam, plane, nthreads)
+    hits = render.raycast(meshes_cam, plane, nthreads, background)
     P = obj.num_parts
     seg = np.where((hits.geometry >= 0) & (hits.geometry < P), hits.geometry + 1, 0).astype(np.uint8)
     return hits, seg, meshes_cam, R_cam_canon, t_cam_canon
@@ -169,14 +197,17 @@ def visible_part_points(segmentation: np.ndarray, valid: np.ndarray, detection: 
 
 
 def generate_scan(category: str, index: int, *, instances: int, seed: int = 0, split: str = "train",
-                  sensor: SensorParams = SensorParams(), nthreads: int = 0) -> dict:
+                  sensor: SensorParams = SensorParams(), nthreads: int = 0, background: bool = False) -> dict:
     """One synthetic scan as the dict of arrays that a SPEC-layout ``.npz`` holds.
 
     Keys: pc (H*W, 3) float32, color (H*W, 3) uint8, detection (H*W,) uint8, segmentation
     (H*W,) uint8 (part label + 1, 0 background), part (P, 15) float64, joint (J, 6) float64,
     category str, joint_state (J,) float64, joint_type (J,) str, hw (2,) int64, and instance
     (int64, the instance id, from which :func:`build_object` rebuilds the canonical meshes).
-    ``nthreads`` is Open3D's raycasting thread count (0 = all cores).
+    ``nthreads`` is Open3D's raycasting thread count (0 = all cores). With ``background``, the
+    scene also holds a floor and a wall (:func:`sample_background`), drawn after the view, so
+    ``pc`` holds a whole scene to crop (:mod:`opalign.data.crop`); the scan then differs from
+    the one drawn without them.
     """
     cat = get_category(category)
     _check_split(split)
@@ -192,14 +223,15 @@ def generate_scan(category: str, index: int, *, instances: int, seed: int = 0, s
             states = sample_states(obj, rng)
         verts_world = np.concatenate([m.vertices for m in obj.posed_meshes(states)]) @ R_wc.T
         view = sample_view(obj, verts_world, rng)
-        hits, seg, meshes_cam, R_cam_canon, t_cam_canon = _raycast_view(obj, states, view, nthreads)
+        planes, plane_colors = sample_background(view, rng) if background else ((), np.empty((0, 3), np.float32))
+        hits, seg, meshes_cam, R_cam_canon, t_cam_canon = _raycast_view(obj, states, view, nthreads, planes)
         raw = np.bincount(seg, minlength=obj.num_parts + 1)[1:]
         if raw.min() < 1.3 * MIN_PART_POINTS:
             continue
         depth = render.sensor_depth(hits, rng, sensor)
         pc = (depth[:, None] * render.pixel_directions()).astype(np.float32)
         detection = render.detection_mask(seg > 0, rng, sensor)
-        color = render.shade_colors(hits, [m.colors for m in meshes_cam], view.plane_color,
+        color = render.shade_colors(hits, [m.colors for m in meshes_cam], np.vstack([view.plane_color, plane_colors]),
                                     view.background, rng)
         if visible_part_points(seg, depth > 0, detection, obj.num_parts).min() >= MIN_PART_POINTS:
             return _record(obj, cat.name, states, seg, pc, detection, color, R_cam_canon, t_cam_canon)
@@ -240,11 +272,12 @@ class _Job:
     out: Path | None
     pickled: bool
     nthreads: int
+    background: bool = False
 
 
 def _run_job(job: _Job, index: int):
     record = generate_scan(job.category, index, instances=job.instances, seed=job.seed, split=job.split,
-                           nthreads=job.nthreads)
+                           nthreads=job.nthreads, background=job.background)
     if job.out is None:
         return record
     path = job.out / scan_relpath(job.category, job.split, int(record["instance"]), index)
@@ -280,7 +313,7 @@ def _completed(job: _Job, num: int, workers: int) -> Iterator[tuple[int, object]
 
     # Each process raycasts on one thread, so W workers use W cores. Helpers start fresh
     # ("spawn"): forking a parent whose Open3D / BLAS threads already run can deadlock.
-    job = _Job(job.category, job.seed, job.split, job.instances, job.out, job.pickled, 1)
+    job = dataclasses.replace(job, nthreads=1)
     todo = deque(range(num))
     running: dict[int, object] = {}
     with mp.get_context("spawn").Pool(workers - 1) as pool:
@@ -310,7 +343,7 @@ def _in_order(pairs: Iterator[tuple[int, object]]) -> Iterator:
             nxt += 1
 
 
-def _make_job(category, num, seed, split, instances, out, pickled) -> _Job:
+def _make_job(category, num, seed, split, instances, out, pickled, background=False) -> _Job:
     get_category(category)
     _check_split(split)
     if num < 0:
@@ -320,34 +353,35 @@ def _make_job(category, num, seed, split, instances, out, pickled) -> _Job:
     instances = default_instances(num) if instances is None else int(instances)
     if not 1 <= instances <= TEST_FIRST_INSTANCE:
         raise BadInputError(f"--instances must be in 1..{TEST_FIRST_INSTANCE}, got {instances}")
-    return _Job(category, int(seed), split, instances, out, bool(pickled), 0)
+    return _Job(category, int(seed), split, instances, out, bool(pickled), 0, bool(background))
 
 
 def generate_scans(category: str, num: int, *, seed: int = 0, split: str = "train",
-                   instances: int | None = None, workers: int = 1) -> Iterator[dict]:
+                   instances: int | None = None, workers: int = 1, background: bool = False) -> Iterator[dict]:
     """Scans 0..num-1 of a split, in memory, in order (the records :func:`generate_scan` makes).
 
-    instances  how many distinct objects the scans show (default: one per 10 scans)
-    workers    processes, this one included; the records do not depend on it
+    instances   how many distinct objects the scans show (default: one per 10 scans)
+    workers     processes, this one included; the records do not depend on it
+    background  whole scenes: a floor and a wall besides the table (:func:`generate_scan`)
     """
-    job = _make_job(category, num, seed, split, instances, None, False)
+    job = _make_job(category, num, seed, split, instances, None, False, background)
     return _in_order(_completed(job, num, workers))
 
 
 def generate_dataset(category: str, num: int, out, *, seed: int = 0, split: str = "train",
                      instances: int | None = None, workers: int = 1, pickled: bool = False,
-                     on_progress: Callable[[Path], None] | None = None) -> list[Path]:
+                     on_progress: Callable[[Path], None] | None = None, background: bool = False) -> list[Path]:
     """Write scans 0..num-1 of a split under the folder ``out``; returns their paths in order.
 
     Files follow :func:`scan_relpath` (the OP-Align real-world layout), plain-key npz unless
     ``pickled``; each is written atomically. ``on_progress`` is called with each path as it is
     done (in any order when ``workers`` > 1). The same arguments give byte-identical files
-    whatever ``workers`` is.
+    whatever ``workers`` is. ``background``: whole scenes, as :func:`generate_scans`.
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInputError("exists and is not a folder", str(out))
-    job = _make_job(category, num, seed, split, instances, out, pickled)
+    job = _make_job(category, num, seed, split, instances, out, pickled, background)
     out.mkdir(parents=True, exist_ok=True)
     paths = [None] * num
     for i, path in _completed(job, num, workers):

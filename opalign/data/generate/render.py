@@ -6,7 +6,8 @@ flattened row-major (index v * W + u). World frame: +y up, the support plane is 
 
 All parts sit in ONE ``RaycastingScene``, so they occlude each other, and the geometry id of a
 hit tells which part a pixel sees; the support plane under the object is intersected in closed
-form where no part is hit (seen from above, it can never hide a part).
+form where no part is hit (seen from above, it can never hide a part), and so are optional
+background planes (a floor, a wall) where neither a part nor the support plane is.
 """
 
 from __future__ import annotations
@@ -206,6 +207,7 @@ class Plane:
     """A square support plane (a table top) in the camera frame.
 
     centre (3,), normal (3,) unit, axes (2, 3) two unit in-plane directions, half_size metres
+    (``np.inf``: an unbounded plane, such as a floor or a wall)
     """
 
     centre: np.ndarray
@@ -214,13 +216,16 @@ class Plane:
     half_size: float
 
 
-def raycast(meshes_cam: list[Mesh], plane: Plane, nthreads: int = 0) -> RayHits:
+def raycast(meshes_cam: list[Mesh], plane: Plane, nthreads: int = 0,
+            background: tuple[Plane, ...] = ()) -> RayHits:
     """Cast every pixel's ray into one scene of all ``meshes_cam`` (camera frame) and a plane.
 
     The meshes (geometry 0..P-1) share one Open3D ``RaycastingScene`` and occlude each other;
     the support plane (geometry P) is intersected in closed form where no mesh is hit: it lies
     below the object and faces a camera above it, so it never hides a mesh. Only the rays that
-    :func:`coverage` marks are cast into the scene.
+    :func:`coverage` marks are cast into the scene. The ``background`` planes (geometry P + 1
+    ..., behind the object and the support plane) are intersected where nothing nearer is hit;
+    where two of them are, the nearer wins.
     """
     import open3d as o3d
     import open3d.core as o3c
@@ -258,16 +263,21 @@ def raycast(meshes_cam: list[Mesh], plane: Plane, nthreads: int = 0) -> RayHits:
     def dot_dir(a):
         return (np.float32(a[0]) * xs + np.float32(a[1]) * ys + np.float32(a[2])).reshape(-1)
 
-    denom = dot_dir(plane.normal)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.float32(np.dot(plane.normal, plane.centre)) / denom
-    on_plane = (geometry < 0) & (s > 0) & np.isfinite(s)
-    for axis in plane.axes:
-        on_plane &= np.abs(s * dot_dir(axis) - np.float32(np.dot(axis, plane.centre))) <= plane.half_size
-    idx = np.flatnonzero(on_plane)
-    depth[idx] = s[idx]
-    geometry[idx] = P
-    cos_inc[idx] = np.abs(denom[idx]) * inv_norm[idx]
+    for k, flat in enumerate((plane, *background)):
+        denom = dot_dir(flat.normal)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.float32(np.dot(flat.normal, flat.centre)) / denom
+        # The support plane fills what no mesh hides; a background plane also what a farther
+        # background plane took.
+        free = (geometry < 0) if k == 0 else (geometry < 0) | ((geometry > P) & (s < depth))
+        on_plane = free & (s > 0) & np.isfinite(s)
+        if np.isfinite(flat.half_size):
+            for axis in flat.axes:
+                on_plane &= np.abs(s * dot_dir(axis) - np.float32(np.dot(axis, flat.centre))) <= flat.half_size
+        idx = np.flatnonzero(on_plane)
+        depth[idx] = s[idx]
+        geometry[idx] = P + k
+        cos_inc[idx] = np.abs(denom[idx]) * inv_norm[idx]
     return RayHits(depth, geometry, primitive, cos_inc)
 
 
@@ -319,17 +329,19 @@ def shade_colors(hits: RayHits, albedo_per_mesh: list[np.ndarray], plane_color, 
     """(H*W, 3) uint8 image: the hit triangle's albedo under a diffuse light plus camera noise.
 
     albedo_per_mesh  per mesh of the scene, (T, 3) float albedo of its triangles
-    plane_color      (3,) albedo of the support plane (geometry index len(albedo_per_mesh))
+    plane_color      (3,) albedo of the support plane (geometry index len(albedo_per_mesh)), or
+                     (K, 3): of it and the background planes after it (:func:`raycast`)
     background       (3,) colour of pixels that hit nothing
     """
     P = len(albedo_per_mesh)
+    plane_colors = np.asarray(plane_color, np.float32).reshape(-1, 3)
     offsets = np.cumsum([0] + [a.shape[0] for a in albedo_per_mesh]).astype(np.int32)
-    table = np.concatenate(list(albedo_per_mesh) + [np.asarray(plane_color, np.float32).reshape(1, 3),
-                                                    np.asarray(background, np.float32).reshape(1, 3)])
+    table = np.concatenate(list(albedo_per_mesh) + [plane_colors, np.asarray(background, np.float32).reshape(1, 3)])
     table = (table * 255).astype(np.float32)
     geom = hits.geometry
-    index = np.full(geom.shape[0], offsets[-1] + 1, np.int32)  # background
-    index[geom == P] = offsets[-1]
+    index = np.full(geom.shape[0], offsets[-1] + len(plane_colors), np.int32)  # background
+    on_plane = np.flatnonzero(geom >= P)
+    index[on_plane] = offsets[-1] + geom[on_plane] - P
     on_mesh = np.flatnonzero((geom >= 0) & (geom < P))
     index[on_mesh] = offsets[geom[on_mesh]] + hits.primitive[on_mesh]
     diffuse, ambient = np.float32(rng.uniform(0.55, 0.75)), np.float32(rng.uniform(0.3, 0.45))
