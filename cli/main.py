@@ -47,8 +47,14 @@ def set_consensus(estimator, consensus: str | None, method: str) -> None:
     estimator.consensus = consensus
 
 
+# Written out so that --help needs no numpy; tests/cli/test_cli_camera.py pins them to the library's.
+CROP_CLUSTERS = ("centre", "largest", "nearest")
+CROP_HELP = ("Cut the object out of a scene first: auto (remove the large planes, cluster, keep a cluster) or "
+             "box:xmin,ymin,zmin,xmax,ymax,zmax (camera frame, metres). An .npz with a detection mask keeps it.")
+
+
 @cli.command()
-@click.argument("scans", nargs=-1, required=True, type=click.Path())
+@click.argument("scans", nargs=-1, type=click.Path())
 @click.option("--model", required=True, help="A category name (shipped model) or a checkpoint file.")
 @click.option("--method", default="opalign", show_default=True, help=METHOD_HELP)
 @click.option("--out", type=click.Path(), help="Write FILE.json (object, or array for several scans) or FILE.jsonl.")
@@ -57,17 +63,37 @@ def set_consensus(estimator, consensus: str | None, method: str) -> None:
 @click.option("--plot", type=click.Path(), help="Write three views of the prediction as a PNG (one scan only).")
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
 @consensus_option
+@click.option("--depth", type=click.Path(), metavar="D.png",
+              help="An RGB-D frame's depth image (16-bit PNG) to predict, instead of SCAN files.")
+@click.option("--intrinsics", type=click.Path(), metavar="CAM.json",
+              help="The camera of --depth: JSON with fx, fy, cx, cy, width, height, or Open3D's intrinsic JSON.")
+@click.option("--mask", type=click.Path(), metavar="M.png", help="The object's pixels in --depth: an 8-bit PNG, "
+                                                                   "nonzero = object.")
+@click.option("--mask-id", "mask_id", type=int, metavar="K",
+              help="--mask is an instance-id PNG (8 or 16-bit): its pixels equal to K are the object.")
+@click.option("--rgb", type=click.Path(), metavar="C.png", help="The colour image of --depth (8-bit RGB PNG).")
+@click.option("--depth-scale", "depth_scale", type=float, metavar="UNITS",
+              help="Depth units per metre in --depth [default: 1000, millimetres].")
+@click.option("--crop", metavar="auto|box:...", help=CROP_HELP)
+@click.option("--crop-cluster", "crop_cluster", type=click.Choice(CROP_CLUSTERS),
+              help="Which cluster --crop auto keeps: centre (nearest the image centre), largest, or nearest the "
+                   "camera [default: centre].")
 @handle_errors
-def predict(scans, model, method, out, save_ply, plot, device, consensus):
-    """Predict parts, joints and per-point labels of each SCAN.
+def predict(scans, model, method, out, save_ply, plot, device, consensus, depth, intrinsics, mask, mask_id, rgb,
+            depth_scale, crop, crop_cluster):
+    """Predict parts, joints and per-point labels of each SCAN, or of one RGB-D frame (--depth).
 
     With no --out, prints a table per scan. A scan that cannot be read is reported (and gets
     {"scan", "error"} in --out), the others are still predicted, and the exit status is 2.
+    Outputs are in the camera frame of the scan (OpenCV: x right, y down, z forward; metres).
     """
+    import functools
+
     from opalign.errors import BadInputError
     from opalign.methods.registry import load_model
-    from opalign.pipeline import predict_file
+    from opalign.pipeline import predict_file, predict_frame
 
+    crop_config = _crop_config(scans, depth, intrinsics, mask, mask_id, rgb, depth_scale, crop, crop_cluster)
     if out is not None and not out.endswith((".json", ".jsonl")):
         raise BadInputError("--out must end in .json or .jsonl", out)
     from pathlib import Path
@@ -81,10 +107,19 @@ def predict(scans, model, method, out, save_ply, plot, device, consensus):
     set_consensus(estimator, consensus, method)
     if hasattr(estimator, "to_device"):
         estimator.to_device(device)
+    if depth is not None:
+        from opalign.data.rgbd import DEPTH_SCALE
+
+        scale = DEPTH_SCALE if depth_scale is None else depth_scale
+        calls = [(depth, functools.partial(predict_frame, estimator, depth, intrinsics, mask, mask_id, rgb, scale,
+                                           with_points=True, crop=crop_config))]
+    else:
+        calls = [(path, functools.partial(predict_file, estimator, path, with_points=True, crop=crop_config))
+                 for path in scans]
     results, failed = [], 0
-    for path in progress(scans, total=len(scans), desc="predict", unit="scan"):
+    for path, call in progress(calls, total=len(calls), desc="predict", unit="scan"):
         try:
-            pred, points = predict_file(estimator, path, with_points=True)
+            pred, points = call()
             results.append(pred.to_dict())
             if save_ply:
                 from opalign.viz import save_prediction_ply
@@ -110,6 +145,35 @@ def predict(scans, model, method, out, save_ply, plot, device, consensus):
         click.echo(prediction_table(results))
     if failed:
         sys.exit(2)
+
+
+def _crop_config(scans, depth, intrinsics, mask, mask_id, rgb, depth_scale, crop, crop_cluster):
+    """The CropConfig of --crop (or None), once the inputs of a predict call are known to fit together."""
+    from opalign.errors import BadInputError
+
+    if scans and depth is not None:
+        raise BadInputError("give SCAN files or one frame with --depth, not both")
+    if not scans and depth is None:
+        raise BadInputError("give SCAN files to predict, or one RGB-D frame with --depth and --intrinsics")
+    frame_options = {"--intrinsics": intrinsics, "--mask": mask, "--mask-id": mask_id, "--rgb": rgb,
+                     "--depth-scale": depth_scale}
+    if depth is None:
+        given = [name for name, value in frame_options.items() if value is not None]
+        if given:
+            raise BadInputError(f"{given[0]} describes an RGB-D frame: give it with --depth")
+    elif intrinsics is None:
+        raise BadInputError("--depth needs --intrinsics CAM.json, the camera that took it")
+    if crop is None:
+        if crop_cluster is not None:
+            raise BadInputError("--crop-cluster chooses among the clusters of --crop auto: give --crop auto")
+        return None
+    if mask is not None:
+        raise BadInputError("give --mask or --crop, not both: the mask already chose the object's pixels")
+    if crop_cluster is not None and crop != "auto":
+        raise BadInputError("--crop-cluster chooses among the clusters of --crop auto, not of a box")
+    from opalign.data.crop import parse_crop
+
+    return parse_crop(crop, crop_cluster or "centre")
 
 
 @cli.command()

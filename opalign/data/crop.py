@@ -4,8 +4,9 @@ Camera frame (OpenCV: x right, y down, z forward), metres. The object is found i
 
 1. Planes. Open3D's RANSAC ``segment_plane`` finds the largest plane, again and again, until
    one holds fewer than ``min_plane_share`` of the scene's points. A plane whose inliers span
-   at least ``min_plane_span`` of the scene's width in the image (the spread of x / z) is
-   background, a table, the floor or a wall, and is removed (at most ``max_planes``). Its
+   at least ``min_plane_span`` of the scene's width in the image (the spread of x / z), or
+   hold at least ``background_share`` of its points, is background, a table, the floor or a
+   wall, and is removed (at most ``max_planes``). Its
    band grows beyond 1 m with the square of the depth, as depth noise does. A narrower plane
    is a face of the object (a laptop's base, a safe's door): it stays in the scene, and the
    search goes on among the other points.
@@ -25,9 +26,11 @@ The defaults were chosen on generated validation scenes with a table, a floor an
 - ``plane_distance`` 5 mm, about twice the sensor noise at 1 m: at 1 cm, the table's plane
   also took the base of a laptop lying on it.
 - ``min_plane_share`` 5 %: every table and wall held more.
-- ``min_plane_span`` 0.9: every plane of the background spanned 0.89 to 1.0 of the scene's
-  width, every face of an object 0.23 to 0.80 (the generator frames an object in at most 70 %
-  of the image width).
+- ``min_plane_span`` 0.9: nearly every plane of the background spanned 0.89 to 1.0 of the
+  scene's width, every face of an object 0.23 to 0.80 (the generator frames an object in at
+  most 70 % of the image width).
+- ``background_share`` 0.3: the faces of objects held at most 23 % of a scene's points; the one
+  table that spanned less (0.87 of the width) held 42 %.
 - ``eps`` 3 cm, ``min_points`` 6 (of voxels, :func:`_clusters`): an object's parts stay
   together across a hinge, and the leftovers of the planes stay apart.
 - ``merge_distance`` 15 cm: 9 of 10 pieces that an occlusion cut off lay within 12 cm of the
@@ -61,6 +64,7 @@ class CropConfig:
     plane_distance      metres from a plane within which a point belongs to it
     min_plane_share     fewest points a plane holds, as a share of the scene's points
     min_plane_span      share of the scene's width in the image (x / z) a background plane spans
+    background_share    share of the scene's points that makes a plane background whatever its span
     max_planes          most planes removed
     ransac_iterations   RANSAC draws per plane
     ransac_points       points RANSAC draws from (a seeded sample; every point is then tested)
@@ -77,6 +81,7 @@ class CropConfig:
     plane_distance: float = 0.005
     min_plane_share: float = 0.05
     min_plane_span: float = 0.9
+    background_share: float = 0.3
     max_planes: int = 4
     ransac_iterations: int = 1000
     ransac_points: int = 20000
@@ -95,7 +100,7 @@ class CropConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise BadInputError(f"crop {name} must be > 0, got {value}")
-        for name in ("min_plane_share", "min_plane_span"):
+        for name in ("min_plane_share", "min_plane_span", "background_share"):
             if not 0 < getattr(self, name) <= 1:
                 raise BadInputError(f"crop {name} must be in (0, 1], got {getattr(self, name)}")
         for name in ("max_planes", "ransac_iterations", "ransac_points", "min_points", "min_cluster_points", "seed"):
@@ -216,7 +221,8 @@ def _background_planes(points: np.ndarray, config: CropConfig) -> tuple[np.ndarr
         # Depth noise grows with the square of the depth: so does the band a removed plane takes
         # beyond 1 m (the inliers alone decide whether it is background).
         on_plane = distance <= config.plane_distance * np.maximum(1.0, points[searched, 2] ** 2)
-        if _span(across[searched[inliers]]) >= config.min_plane_span * scene_span:
+        if (_span(across[searched[inliers]]) >= config.min_plane_span * scene_span
+                or np.count_nonzero(inliers) >= config.background_share * n):
             removed[searched[on_plane]] = True
             planes.append(model)
             plane_points.append(int(on_plane.sum()))

@@ -26,6 +26,8 @@ keeps a seeded uniform subset of ``max_points`` of them, in file order, with a w
 ``Scan.extras["num_object_points"]`` always holds the file's object point count, and
 ``Scan.extras["instance"]`` the object instance id of an ``.npz`` that has the generator's
 ``instance`` key (the calibration keeps an instance's scans together when it cross-validates).
+``Scan.extras["mask"]`` says whether a mask (an ``.npz``'s ``detection``) chose the object
+points; a scene crop (:mod:`opalign.data.crop`) leaves such a scan as it is.
 """
 
 from __future__ import annotations
@@ -563,7 +565,7 @@ def scan_from_arrays(fields: Mapping[str, Any], path: str | None = None,
         )
     validate_points(pc[pixels], _MIN_POINTS, path)
     kept = _kept_indices(pixels.size, max_points, seed, path)
-    extras = _extras(pixels.size, kept)
+    extras = {**_extras(pixels.size, kept), "mask": "detection" in fields}
     if "instance" in fields:  # the generator's object instance id
         extras["instance"] = int(_integers(fields["instance"], (), "instance", path))
     if kept is not None:

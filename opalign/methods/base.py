@@ -50,6 +50,8 @@ class Prediction:
 
     segmentation (N,) int64: one part label per input point, in input order.
     timing_ms: at least ``total``; methods add their own stages.
+    crop: what a scene crop kept (:meth:`opalign.data.crop.CropResult.summary`), or None; the
+    JSON holds the key ``crop`` only when it is set.
     """
 
     category: str
@@ -59,6 +61,7 @@ class Prediction:
     segmentation: np.ndarray
     timing_ms: dict[str, float] = field(default_factory=dict)
     scan: str | None = None
+    crop: dict | None = None
 
     @property
     def num_input_points(self) -> int:
@@ -66,7 +69,7 @@ class Prediction:
 
     def to_dict(self) -> dict:
         """The SPEC section 3 object (plain Python types, ready for ``json.dumps``)."""
-        return {
+        obj = {
             "scan": self.scan,
             "category": self.category,
             "method": self.method,
@@ -94,6 +97,9 @@ class Prediction:
             "segmentation": np.asarray(self.segmentation, dtype=np.int64).tolist(),
             "timing_ms": {k: float(v) for k, v in self.timing_ms.items()},
         }
+        if self.crop is not None:
+            obj["crop"] = self.crop
+        return obj
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
@@ -128,6 +134,7 @@ class Prediction:
                 segmentation=np.asarray(obj["segmentation"], dtype=np.int64),
                 timing_ms=dict(obj.get("timing_ms", {})),
                 scan=obj.get("scan"),
+                crop=obj.get("crop"),
             )
         except (KeyError, TypeError, ValueError) as err:
             raise BadInputError(f"not a prediction object ({err})") from None
