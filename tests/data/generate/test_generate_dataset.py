@@ -252,3 +252,29 @@ def test_figures_draw_the_object(tmp_path):
     assert mpimg.imread(path).shape[2] in (3, 4)
     rec = generate_scan("oven", 0, instances=1)
     assert mpimg.imread(scan_figure(rec, tmp_path / "scan.png")).shape[0] > 100
+
+
+def test_a_scene_keeps_a_floor_and_a_wall_behind_the_object(tmp_path):
+    """background=True: more pixels return a depth, none of them in front of the object's, and
+    the same arguments give the same scene; its camera frame files read back as the scan."""
+    from opalign.data.generate.frames import write_frame
+    from opalign.data.io import scan_from_arrays
+    from opalign.data.rgbd import read_frame
+
+    plain = generate_scan("oven", 2, instances=1, seed=1, split="val")
+    scene = generate_scan("oven", 2, instances=1, seed=1, split="val", background=True)
+    again = next(iter(generate_scans("oven", 3, seed=1, split="val", instances=1, background=True, workers=1)))
+    np.testing.assert_array_equal(again["pc"], generate_scan("oven", 0, instances=1, seed=1, split="val",
+                                                             background=True)["pc"])
+    valid = lambda r: (r["pc"] != 0).any(axis=1)  # noqa: E731
+    assert valid(scene).sum() > valid(plain).sum() + 20000
+    assert validate(scene).ok
+    # Background depth lies behind the object wherever it borders it in the image.
+    img = np.where(valid(scene), scene["pc"][:, 2], np.nan).reshape(480, 640)
+    on_object = (scene["segmentation"] > 0).reshape(480, 640)
+    far = (scene["segmentation"] == 0).reshape(480, 640) & np.isfinite(img)
+    assert np.nanmedian(img[far]) > np.nanmedian(img[on_object])
+    paths = write_frame(scene, tmp_path)
+    frame = read_frame(paths["depth"], paths["intrinsics"], paths["mask"], rgb=paths["rgb"])
+    np.testing.assert_array_equal(frame.pixels, scan_from_arrays(scene).pixels)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["depth.png", "intrinsics.json", "mask.png", "rgb.png"]

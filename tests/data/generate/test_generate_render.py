@@ -176,3 +176,32 @@ def test_detection_mask_grows_the_object_and_punches_few_holes():
     assert (det & ~mask).sum() > 0.9 * (grown & ~mask).sum()  # the ring around it leaks in
     lost = (mask & ~det).sum()
     assert lost <= 4 * np.pi * 6**2
+
+
+def test_background_planes_fill_only_what_nothing_nearer_hides():
+    """A table square at 1.5 m, then two unbounded planes behind it: each background pixel holds
+    the nearer of the two, at its ray-plane depth, and no table or mesh pixel changes."""
+    near = M.box((0.2, 0.2, 0.02), (0.0, 0.0, 0.81))
+    table = _plane(1.5, half=0.3)
+    tilted_normal = np.array([0.0, -np.sin(0.4), -np.cos(0.4)])
+    tilted = R.Plane(np.array([0.0, 0.0, 2.5]), tilted_normal, np.eye(3)[:2], np.inf)
+    wall = _plane(3.0, half=np.inf)
+    plain = R.raycast([near], table, nthreads=1)
+    hits = R.raycast([near], table, nthreads=1, background=(wall, tilted))
+    kept = plain.geometry >= 0
+    np.testing.assert_array_equal(hits.geometry[kept], plain.geometry[kept])
+    np.testing.assert_array_equal(hits.depth[kept], plain.depth[kept])
+    d = R.pixel_directions().astype(np.float64)
+    s_wall = np.full(len(d), 3.0)
+    with np.errstate(divide="ignore"):
+        s_tilted = (tilted_normal @ tilted.centre) / (d @ tilted_normal)
+    s_tilted[s_tilted <= 0] = np.inf
+    nearer_tilted = s_tilted < s_wall
+    rest = ~kept & (np.abs(s_tilted - s_wall) > 1e-3)
+    np.testing.assert_array_equal(hits.geometry[rest], np.where(nearer_tilted[rest], 3, 2))
+    np.testing.assert_allclose(hits.depth[rest], np.minimum(s_wall, s_tilted)[rest], rtol=1e-5)
+    assert (hits.geometry[rest] == 2).sum() > 1000 and (hits.geometry[rest] == 3).sum() > 1000
+    rgb = R.shade_colors(hits, [near.colors], [(0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)], (1.0, 1.0, 1.0),
+                         np.random.default_rng(0))
+    for g, channel in ((1, 1), (2, 0), (3, 2)):
+        assert (np.argmax(rgb[hits.geometry == g].astype(int), axis=1) == channel).mean() > 0.99
