@@ -1,5 +1,6 @@
 """The example notebooks: committed without outputs, equal to what scripts/make_notebooks.py
-writes, and each executed end to end, in an empty folder, by a kernel running this interpreter.
+writes (all but HAND_WRITTEN, committed as they are), and each executed end to end, in an empty
+folder, by a kernel running this interpreter.
 
 The run log (one line per notebook: time, cells, where the executed copy lies) is printed at
 the end of the session by the terminal-summary hook of tests/conftest.py, with or without -s.
@@ -22,6 +23,7 @@ EXAMPLES = ROOT / "examples"
 NOTEBOOKS = sorted(p.name for p in EXAMPLES.glob("*.ipynb"))
 KERNEL = "opalign-examples"
 CELL_TIMEOUT_S = 300
+HAND_WRITTEN = ["06_depth_frame_and_scene_crop.ipynb"]  # not made by scripts/make_notebooks.py
 
 
 def _script(name: str):
@@ -51,16 +53,17 @@ def kernel_name(tmp_path_factory):
         yield KERNEL
 
 
-def test_there_are_the_five_example_notebooks():
-    assert [name[:2] for name in NOTEBOOKS] == ["01", "02", "03", "04", "05"]
+def test_there_are_the_six_example_notebooks():
+    assert [name[:2] for name in NOTEBOOKS] == ["01", "02", "03", "04", "05", "06"]
 
 
 def test_committed_notebooks_are_the_generated_ones_without_outputs():
     make = _script("make_notebooks")
-    assert sorted(make.NOTEBOOKS) == NOTEBOOKS
+    assert sorted(make.NOTEBOOKS) == [name for name in NOTEBOOKS if name not in HAND_WRITTEN]
     for name in NOTEBOOKS:
         text = (EXAMPLES / name).read_text()
-        assert text == make.render(name), f"{name} differs: run scripts/make_notebooks.py"
+        if name not in HAND_WRITTEN:
+            assert text == make.render(name), f"{name} differs: run scripts/make_notebooks.py"
         cells = nbformat.reads(text, as_version=4).cells
         assert all(not c.outputs and c.execution_count is None for c in cells if c.cell_type == "code"), name
 
