@@ -149,6 +149,8 @@ def predict(scans, model, method, out, save_ply, plot, device, consensus, depth,
 
 def _crop_config(scans, depth, intrinsics, mask, mask_id, rgb, depth_scale, crop, crop_cluster):
     """The CropConfig of --crop (or None), once the inputs of a predict call are known to fit together."""
+    import math
+
     from opalign.errors import BadInputError
 
     if scans and depth is not None:
@@ -163,6 +165,10 @@ def _crop_config(scans, depth, intrinsics, mask, mask_id, rgb, depth_scale, crop
             raise BadInputError(f"{given[0]} describes an RGB-D frame: give it with --depth")
     elif intrinsics is None:
         raise BadInputError("--depth needs --intrinsics CAM.json, the camera that took it")
+    if mask_id is not None and mask is None:
+        raise BadInputError("--mask-id chooses an instance in a mask: give --mask too")
+    if depth_scale is not None and not (math.isfinite(depth_scale) and depth_scale > 0):
+        raise BadInputError(f"--depth-scale must be a number > 0, got {depth_scale:g}")
     if crop is None:
         if crop_cluster is not None:
             raise BadInputError("--crop-cluster chooses among the clusters of --crop auto: give --crop auto")

@@ -108,10 +108,10 @@ def main() -> None:
         crop = crop_rows(method, scenes, folder)
 
     print(f"Depth frame against its scan: {len(scans)} {args.category} scans ({command})\n")
+    if shipped:
+        print(f"The shipped sample: {depth[0, 0]:.2f} deg at 1 mm, {depth[0, 1]:.2f} deg at 0.1 mm.\n")
     print("| depth unit | within 1 deg | median (deg) | 90th percentile (deg) | largest (deg) |")
     print("|---|---|---|---|---|")
-    if shipped:
-        print(f"(the shipped sample: {depth[0, 0]:.2f} deg at 1 mm, {depth[0, 1]:.2f} deg at 0.1 mm)")
     for column, unit in enumerate(("1 mm (--depth-scale 1000)", "0.1 mm (--depth-scale 10000)")):
         d = depth[:, column]
         print(f"| {unit} | {np.mean(d <= 1.0):.0%} | {np.median(d):.2f} | {np.percentile(d, 90):.2f} | {d.max():.2f} |")

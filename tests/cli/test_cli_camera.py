@@ -210,6 +210,8 @@ def test_the_good_frame_of_those_tests_predicts(cli, tmp_path):
     (["--no-mask", "--crop", "box:0,0,0,1,1,1", "--crop-cluster", "largest"], "not of a box"),
     (["--no-mask", "--crop-cluster", "largest"], "give --crop auto"),
     (["--no-depth"], "--intrinsics describes an RGB-D frame: give it with --depth"),
+    (["--no-mask", "--mask-id", "3"], "--mask-id chooses an instance in a mask: give --mask too"),
+    (["--depth-scale", "0"], "--depth-scale must be a number > 0, got 0"),
 ])
 def test_inputs_that_do_not_fit_together_fail_before_any_work(cli, tmp_path, extra, phrase):
     f = frame(tmp_path)
