@@ -61,7 +61,8 @@ CLUSTER_RULES = ("centre", "largest", "nearest")
 class CropConfig:
     """How :func:`crop_points` finds the object (module docstring).
 
-    plane_distance      metres from a plane within which a point belongs to it
+    plane_distance      metres from a plane within which a point belongs to it; beyond 1 m from
+                        the camera, a removed plane's band grows as (z / 1 m) ** 2
     min_plane_share     fewest points a plane holds, as a share of the scene's points
     min_plane_span      share of the scene's width in the image (x / z) a background plane spans
     background_share    share of the scene's points that makes a plane background whatever its span
@@ -103,9 +104,10 @@ class CropConfig:
         for name in ("min_plane_share", "min_plane_span", "background_share"):
             if not 0 < getattr(self, name) <= 1:
                 raise BadInputError(f"crop {name} must be in (0, 1], got {getattr(self, name)}")
-        for name in ("max_planes", "ransac_iterations", "ransac_points", "min_points", "min_cluster_points", "seed"):
-            if getattr(self, name) < 0:
-                raise BadInputError(f"crop {name} must be >= 0, got {getattr(self, name)}")
+        for name, least in (("max_planes", 0), ("ransac_iterations", 1), ("ransac_points", 3), ("min_points", 1),
+                            ("min_cluster_points", 1), ("seed", 0)):
+            if getattr(self, name) < least:
+                raise BadInputError(f"crop {name} must be >= {least}, got {getattr(self, name)}")
         if self.box is not None:
             box = tuple(float(v) for v in self.box)
             if len(box) != 6 or not all(map(math.isfinite, box)) or any(box[i] >= box[i + 3] for i in range(3)):
@@ -181,7 +183,7 @@ def crop_points(points: np.ndarray, config: CropConfig = CropConfig(), path: str
         raise BadInputError(f"every one of the {n} points lies on a removed plane: nothing is left to crop", path)
     labels = _clusters(points[left], config)
     sizes = np.bincount(labels[labels >= 0]) if (labels >= 0).any() else np.zeros(0, np.int64)
-    candidates = np.flatnonzero(sizes >= max(config.min_cluster_points, 1))
+    candidates = np.flatnonzero(sizes >= config.min_cluster_points)
     if candidates.size == 0:
         raise BadInputError(f"no cluster of at least {config.min_cluster_points} points is left of the {n} "
                             f"points after removing {len(planes)} planes", path)

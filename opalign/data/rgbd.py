@@ -105,9 +105,9 @@ def cloud_from_depth(depth: np.ndarray, intrinsics, mask: np.ndarray | None = No
     import open3d as o3d
 
     depth = np.asarray(depth)
-    if depth.ndim != 2 or depth.dtype != np.uint16:
-        raise ShapeError("depth", "(H, W) uint16", depth.shape if depth.ndim != 2 else (*depth.shape, depth.dtype),
-                         path)
+    if depth.ndim != 2:
+        raise ShapeError("depth", "(H, W)", depth.shape, path)
+    _check_dtype(depth, np.uint16, "depth", path)
     height, width = depth.shape
     if (intrinsics.height, intrinsics.width) != (height, width):
         raise BadInputError(f"the intrinsics are for {intrinsics.width} x {intrinsics.height} pixels, "
@@ -119,8 +119,9 @@ def cloud_from_depth(depth: np.ndarray, intrinsics, mask: np.ndarray | None = No
     far = float(np.iinfo(np.uint16).max) / depth_scale + 1.0
     if rgb is not None:
         rgb = np.asarray(rgb)
-        if rgb.shape != (height, width, 3) or rgb.dtype != np.uint8:
-            raise ShapeError("rgb", f"({height}, {width}, 3) uint8", (*rgb.shape, rgb.dtype), path)
+        if rgb.shape != (height, width, 3):
+            raise ShapeError("rgb", f"({height}, {width}, 3)", rgb.shape, path)
+        _check_dtype(rgb, np.uint8, "rgb", path)
         rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
             o3d.geometry.Image(np.ascontiguousarray(rgb)), image, depth_scale=depth_scale, depth_trunc=far,
             convert_rgb_to_intensity=False)
@@ -254,6 +255,11 @@ def _read_image(path) -> np.ndarray:
         said = "; ".join(m.removeprefix("[Open3D WARNING]").strip() for m in messages)
         raise BadInputError(f"is not a readable PNG or JPEG image{f' ({said})' if said else ''}", str(path))
     return np.array(image)
+
+
+def _check_dtype(array: np.ndarray, dtype, name: str, path) -> None:
+    if array.dtype != dtype:
+        raise BadInputError(f"{name} has dtype {array.dtype}, expected {np.dtype(dtype)}", path)
 
 
 def _number(value, name: str, path) -> float:

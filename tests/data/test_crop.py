@@ -4,7 +4,6 @@ generated scenes with a table, a floor and a wall."""
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -180,4 +179,4 @@ def test_generated_scenes_are_cut_to_their_object():
         kept[result.kept] = True
         assert (kept & on_object).sum() / (kept | on_object).sum() > 0.95, result.summary()
         assert result.plane_points.size >= 1
-        assert dataclasses.asdict(cropped.gt)["labels"].shape == (result.kept.size,)
+        np.testing.assert_array_equal(cropped.gt.labels, scene.gt.labels[result.kept])

@@ -175,3 +175,31 @@ def test_bad_frames_name_the_file(tmp_path):
     right[:, 8:] = 1
     with pytest.raises(BadInputError, match="r.png: selects 96 pixels, none with a depth in"):
         read_frame(left_only, cam, write_image(tmp_path / "r.png", right))
+
+
+def test_the_camera_modules_sit_at_the_bottom_of_the_imports():
+    """opalign.data.rgbd and opalign.data.crop pull in neither torch nor the methods or training."""
+    import subprocess
+    import sys
+
+    code = ("import sys, opalign.data.rgbd, opalign.data.crop; "
+            "print(sorted(m for m in sys.modules if m == 'torch' or m.startswith(('opalign.methods', 'opalign.train'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_arrays_of_the_wrong_shape_or_dtype_are_refused():
+    camera = o3d.camera.PinholeCameraIntrinsic(4, 3, 10.0, 10.0, 2.0, 1.5)
+    depth = np.full((3, 4), 1000, np.uint16)
+    depth[0, 0] = 1200
+    for kwargs, phrase in [
+        (dict(depth=depth.astype(np.float32)), "depth has dtype float32, expected uint16"),
+        (dict(depth=depth[None]), "depth must have shape \\(H, W\\)"),
+        (dict(rgb=np.zeros((3, 4, 3), np.float32)), "rgb has dtype float32, expected uint8"),
+        (dict(mask=np.ones((4, 3), bool)), "mask must have shape \\(3, 4\\)"),
+        (dict(depth_scale=0.0), "depth scale must be a number > 0"),
+        (dict(intrinsics=o3d.camera.PinholeCameraIntrinsic(5, 3, 10.0, 10.0, 2.0, 1.5)), "intrinsics are for 5 x 3"),
+    ]:
+        args = {"depth": depth, "intrinsics": camera, **kwargs}
+        with pytest.raises(BadInputError, match=phrase):
+            cloud_from_depth(**args, path="d.png")
