@@ -93,7 +93,7 @@ def assert_scan_matches(scan, fields: dict) -> None:
     np.testing.assert_allclose(np.linalg.norm(gt.joint_directions, axis=1), 1.0)
     np.testing.assert_allclose(gt.joint_states, fields["joint_state"])
     assert gt.joint_types == tuple(fields["joint_type"])
-    assert scan.extras == {"num_object_points": len(want["pixels"])}
+    assert scan.extras == {"num_object_points": len(want["pixels"]), "mask": "detection" in fields}
 
 
 # ----------------------------------------------------------------------------- reading
