@@ -45,8 +45,8 @@ def kernel_name(tmp_path_factory):
         yield KERNEL
 
 
-def test_there_are_the_five_example_notebooks():
-    assert [name[:2] for name in NOTEBOOKS] == ["01", "02", "03", "04", "05"]
+def test_there_are_the_six_example_notebooks():
+    assert [name[:2] for name in NOTEBOOKS] == ["01", "02", "03", "04", "05", "06"]
 
 
 def test_committed_notebooks_hold_no_outputs():
