@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from importlib.resources import files
 
+import numpy as np
 import pytest
 import torch
 
+import opalign
 from opalign.categories import CATEGORIES
 from opalign.checkpoint import load_checkpoint, save_checkpoint
 from opalign.errors import BadInputError
@@ -17,14 +19,39 @@ from opalign.inference.stages import active_stages
 SHIPPED = files("opalign") / "models" / "opalign"
 
 
+#: What a schema-1 calibration (opalign 0.1 and 0.2) could lack: every field added since.
+ADDED_SINCE_SCHEMA_1 = ("second_mode", "template", "view_prior", "box_frame", "frames_cross_validated",
+                        "state_correction", "drop_strays", "consensus", "labelled_scans", "part_icp",
+                        "template_frame", "root_faces", "root_faces_cross_validated", "root_shifts",
+                        "root_shifts_cross_validated", "stretches", "stretches_cross_validated")
+
+
 @pytest.mark.parametrize("category", CATEGORIES)
-def test_the_shipped_models_are_schema_1_and_load_through_the_migration(category):
-    path = str(SHIPPED / f"{category}.pt")
-    assert "schema" not in load_checkpoint(path, "model", MODEL_KEYS)
-    model = load_model_file(path)
+def test_the_shipped_models_load_and_run_the_default_stages(category):
+    model = load_model_file(str(SHIPPED / f"{category}.pt"))
     assert model.category == category and model.calibration.labelled_scans == 20
     assert active_stages(model.calibration) == ["stray filter", "network", "template frame", "part offsets",
                                                 "joint axes", "consensus"]
+
+
+def test_a_schema_1_file_loads_through_the_migration(tmp_path):
+    def as_schema_1(data):
+        data.pop("schema", None)
+        data.pop("category_spec", None)
+        data["calibration"] = {k: v for k, v in data["calibration"].items() if k not in ADDED_SINCE_SCHEMA_1}
+    model = load_model_file(_resaved(tmp_path, as_schema_1))
+    cal = model.calibration
+    assert active_stages(cal) == ["network", "part offsets", "joint axes"]
+    assert cal.labelled_scans is None and cal.consensus == "one" and not cal.drop_strays
+    np.testing.assert_array_equal(cal.parts.R_rec_canon,
+                                  load_model_file(str(SHIPPED / "laptop.pt")).calibration.parts.R_rec_canon)
+
+
+@pytest.mark.parametrize("category", CATEGORIES)
+def test_the_shipped_models_are_of_the_current_schema_and_carry_their_category(category):
+    data = load_checkpoint(SHIPPED / f"{category}.pt", "model", MODEL_KEYS)
+    assert data["schema"] == SCHEMA and data["category_spec"]["name"] == category
+    assert data["record"]["opalign_version"] == opalign.__version__
 
 
 def test_a_model_round_trips_in_the_current_schema(tmp_path):
