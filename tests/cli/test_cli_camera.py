@@ -13,7 +13,7 @@ import pytest
 from opalign.data import sample_scan
 from opalign.data.generate.dataset import generate_scans
 from opalign.data.generate.frames import write_frame
-from opalign.data.io import _read_npz_fields, write_scan_npz
+from opalign.data.io import _read_npz_fields, read_scan, write_scan_npz
 from opalign.data.rgbd import read_frame
 from opalign.eval.metrics import rotation_error_deg
 
@@ -34,15 +34,24 @@ def predictions(cli, tmp_path, name, *args):
 
 
 def test_a_depth_frame_of_the_shipped_scan_predicts_as_the_scan(cli, tmp_path):
-    """At 0.1 mm depth units, every part rotation within 1 degree of the scan's own prediction;
-    at 1 mm, exactly the prediction of the same (rounded) points given as a scan file."""
+    """At 0.1 mm depth units, the frame's points are the scan's to within the rounding, in the
+    scan's order, and predict at about a degree of the scan's own prediction; at 1 mm, exactly
+    the prediction of the same (rounded) points given as a scan file.
+
+    Predict reads seeded samples with the stray filter, so that points moved by a rounding of
+    the depth move the prediction by about a degree (docs/camera.md): the tests hold the exact
+    equality, and a bound of a few degrees."""
     fields = _read_npz_fields(sample_scan("laptop"))
     fine = write_frame(fields, tmp_path / "fine", depth_scale=10000.0)
+    scan_points = read_scan(sample_scan("laptop")).points
+    frame_points = read_frame(fine["depth"], fine["intrinsics"], fine["mask"], depth_scale=10000.0).points
+    assert frame_points.shape == scan_points.shape
+    assert np.abs(frame_points - scan_points).max() < 1e-4  # 0.05 mm of depth, scaled along the ray
     [scan] = predictions(cli, tmp_path, "scan", sample_scan("laptop"), "--model", "laptop")
     [frame] = predictions(cli, tmp_path, "fine", "--depth", fine["depth"], "--intrinsics", fine["intrinsics"],
                           "--mask", fine["mask"], "--depth-scale", "10000", "--model", "laptop")
     assert frame["scan"] == str(fine["depth"]) and frame["num_input_points"] == scan["num_input_points"]
-    assert largest_difference_deg(scan, frame) < 1.0
+    assert largest_difference_deg(scan, frame) < 5.0
     assert "crop" not in frame
 
     mm = write_frame(fields, tmp_path / "mm")
