@@ -178,11 +178,7 @@ def families_section(categories, usual, held, usual_rows, held_rows, drawer_iou)
         "It stands in for objects that someone else modelled.",
         f"Both splits here: {FAMILY_SCANS} scans of {FAMILY_INSTANCES} objects per category, from the current generator.",
         "",
-        # Revise these lines when the shipped models are retrained on the current generator.
-        "The shipped models were trained on the generator as it was before the shape families.",
-        "That generator had one construction per category, and no losses on dark or glossy parts or table leak.",
-        "The sections above were measured on its test scans.",
-        "So even the test split here is wider than the models' training data.",
+        "The shipped models were trained on the training families alone.",
         "",
         *compact_table({"test": usual, "test-families": held}, keys=FAMILY_KEYS),
         "",
