@@ -186,7 +186,7 @@ def test_the_shipped_suitcase_reads_a_scan_with_stray_returns_as_its_calibration
         pred = method.predict(noisy)
         R_clean, R_noisy = (np.stack([p.rotation for p in x.parts]) for x in (clean, pred))
         # Predict reads seeded samples: moving 5 % of the points moves a part by a few degrees
-        # (one point left out already moves the laptop by 2 degrees in the median, docs/camera.md).
+        # (one point left out already moves the laptop by 2.6 degrees in the median, docs/camera.md).
         assert rotation_error_deg(R_noisy, R_clean).max() < 6.0
         assert pred.joints[0].state == pytest.approx(clean.joints[0].state, abs=0.1)
 
