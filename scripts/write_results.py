@@ -13,7 +13,7 @@ Every figure comes from a package command, listed under its table:
 - held-out shape families: 50 scans of 25 objects from the test split and from the
   test-families split (`--split test-families`), with the current generator, per family too.
 
-Sections this script does not measure (the ICP baseline, the supervised previous release)
+Sections this script does not measure (release 0.1's supervised figures)
 are carried over verbatim from the docs/results.md it replaces. Evaluations already made under
 --data are reused unless --force.
 """
@@ -44,7 +44,7 @@ SHIPPED_LABELS = 20
 #: The sections carried over from the page this one replaces (the first where --supervised does
 #: not measure it again).
 SUPERVISED = "## Supervised: 20 labelled scans"
-CARRIED = (SUPERVISED, "## Supervised: the previous release")
+CARRIED = (SUPERVISED, "## Supervised: release 0.1")
 #: The held-out-family comparison: scans and objects per category and split.
 FAMILY_SCANS, FAMILY_INSTANCES = 50, 25
 FAMILY_KEYS = (("IoU %", "miou_pct", 1, 1), ("rotation deg", "rot_err_deg", 2, 1), ("direction deg", "dir_err_deg", 2, 1),

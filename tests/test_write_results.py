@@ -31,9 +31,9 @@ def test_the_carried_sections_are_kept_verbatim_and_others_dropped(tmp_path):
     script = _script()
     page = tmp_path / "results.md"
     page.write_text("# Results\n\n## opalign, as shipped\n\nold\n\n## icp\n\nthe icp table\n\n"
-                    "## Supervised: the previous release\n\nold supervised\n\n## Commands\n\n```\nx\n```\n")
-    # The icp section is measured again; the previous release's supervised figures are carried.
-    assert script.carried_sections(page) == ["## Supervised: the previous release\n\nold supervised"]
+                    "## Supervised: release 0.1\n\nold supervised\n\n## Commands\n\n```\nx\n```\n")
+    # The icp section is measured again; release 0.1's supervised figures are carried.
+    assert script.carried_sections(page) == ["## Supervised: release 0.1\n\nold supervised"]
     assert script.carried_sections(tmp_path / "absent.md") == []
 
 
