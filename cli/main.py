@@ -345,6 +345,13 @@ def train(category, category_file, data, iterations, batch, seed, device, out, r
         s = result.seconds
         click.echo(f"wrote {out}: {result.steps} steps on {result.world} process(es), data {s['data']:.0f} s, "
                    f"training {s['train']:.0f} s, calibration {s['calibrate']:.0f} s", err=True)
+    if result.world > 1:
+        # The run is done and written. Gloo's background threads now and then abort the
+        # interpreter's teardown ("terminate called without an active exception", SIGABRT),
+        # which torchrun reports as a failed run: leave without the teardown.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
 
 
 @cli.command()
