@@ -471,8 +471,8 @@ def bench(what, repeats):
 
     kernels: the Numba kernels against scipy cKDTree, Open3D and torch.cdist on the same data;
     predict: latency, throughput (in one process, and in 2 at once) and peak memory of each
-    method's shipped suitcase model on 1024-point clouds; generate: synthetic scans written per
-    second with 2 workers.
+    method's shipped suitcase model, on 1024-point samples and on full scans (file reading
+    excluded); generate: synthetic scans written per second with 2 workers.
     """
     if what in ("all", "kernels"):
         from opalign.benchmarks.kernels import format_kernel_table, run_kernel_bench

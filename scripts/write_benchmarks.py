@@ -46,11 +46,12 @@ Median of 30 runs; ratio = peer time / opalign time (above 1: opalign is faster)
 
 ## Prediction (`opalign bench predict`)
 
-The shipped suitcase models, 1024-point clouds of 10 generated test scans x 3, model loaded,
-one method after the other: in one process (one prediction after another, on one core), then
+The shipped suitcase models on 10 generated test scans x 3, model loaded, file reading
+excluded: 1024-point samples of the scans, then the full scans (every object point). One method
+after the other: in one process (one prediction after another, on one core), then
 in 2 processes at once (the 2 cores of the design's budget), each with its own model and every
 cloud (throughput over them all, from the first one's start to the last one's end); "x slowest"
-is against the slowest method at as many processes. Peak memory is that of a whole `opalign
+is against the slowest method on the same clouds at as many processes. Peak memory is that of a whole `opalign
 predict` process on the sample scan.
 
 {predict}

@@ -1,7 +1,8 @@
 """Prediction speed and memory of every method, measured in one run.
 
-Throughput is measured with the model loaded (what a robot loop sees): the same 1024-point
-clouds of generated test scans go to each method in turn, in one process (the latency of one
+Throughput is measured with the model loaded (what a robot loop sees), file reading excluded:
+the same clouds of generated test scans go to each method in turn, first 1024-point samples of
+them, then the full scans (every object point, tens of thousands), in one process (the latency of one
 prediction after another) and, by default, in 2 processes at once, one per core of the design's
 budget (what a machine predicting for two cameras, or a folder of scans split in two, gets from
 them). Peak memory is that of a whole ``opalign predict`` process on the shipped sample scan
@@ -29,7 +30,9 @@ import numpy as np
 _WORKER_TIMEOUT_S = 600
 
 
-def _clouds(category: str, num: int, num_points: int, seed: int) -> list[np.ndarray]:
+def _clouds(category: str, num: int, num_points: int | None, seed: int) -> list[np.ndarray]:
+    """The object points of ``num`` generated test scans: all of them (``num_points`` None), or
+    a seeded sample of ``num_points``."""
     from ..data.generate import generate_scans
     from ..data.io import scan_from_arrays
     from ..data.normalise import sample_indices
@@ -37,7 +40,7 @@ def _clouds(category: str, num: int, num_points: int, seed: int) -> list[np.ndar
     clouds = []
     for record in generate_scans(category, num, seed=seed, split="test"):
         points = scan_from_arrays(record).points
-        clouds.append(points[sample_indices(points.shape[0], num_points, seed)])
+        clouds.append(points if num_points is None else points[sample_indices(points.shape[0], num_points, seed)])
     return clouds
 
 
@@ -70,33 +73,42 @@ def _peak_rss_mib(method: str, category: str, model: str) -> float:
     return peak_kib / 1024.0  # Linux reports KiB
 
 
-def run_predict_bench(category: str = "suitcase", num_scans: int = 10, num_points: int = 1024,
+def run_predict_bench(category: str = "suitcase", num_scans: int = 10, sizes: Sequence[int | None] = (1024, None),
                       repeats: int = 3, seed: int = 0, processes: Sequence[int] = (1, 2)) -> list[dict]:
-    """One row per method with a shipped ``category`` model and per number of ``processes``
-    predicting at once, each with its own loaded model and every cloud ``repeats`` times: median
-    latency (ms), throughput (predictions per second of them all), peak memory of one predict
-    process (MiB)."""
+    """One row per cloud size of ``sizes`` (a sample of that many points, or None: the whole
+    scan, file reading excluded), method with a shipped ``category`` model, and number of
+    ``processes`` predicting at once, each with its own loaded model and every cloud ``repeats``
+    times: median latency (ms), throughput (predictions per second of them all), the clouds'
+    median point count, peak memory of one predict process (MiB)."""
     from ..methods.registry import shipped_models
 
-    clouds = _clouds(category, num_scans, num_points, seed)
+    methods = [method for method, model_category, _ in shipped_models() if model_category == category]
+    peaks = {method: _peak_rss_mib(method, category, category) for method in methods}
+    # opalign also as its fastest consensus rule, one sample (its model's own reads three).
+    variants = [(method, None) for method in methods] + [("opalign", "one")] * ("opalign" in methods)
     rows = []
-    for method, model_category, _ in shipped_models():
-        if model_category == category:
-            peak = _peak_rss_mib(method, category, category)
-            rows += [{"method": method, "model": "shipped", "category": category, "num_points": num_points,
-                      "processes": n, **_throughput(method, category, clouds, repeats, n), "peak_rss_mib": peak}
-                     for n in processes]
+    for size in sizes:
+        clouds = _clouds(category, num_scans, size, seed)
+        points = int(np.median([len(cloud) for cloud in clouds]))
+        rows += [{"method": method + (f" --consensus {consensus}" if consensus else ""), "model": "shipped",
+                  "category": category, "num_points": points, "cloud": "sample" if size else "full scan",
+                  "processes": n, **_throughput(method, category, clouds, repeats, n, consensus),
+                  "peak_rss_mib": peaks[method]}
+                 for method, consensus in variants for n in processes]
     return rows
 
 
 def _timed_predictions(method: str, model: str, clouds: list[np.ndarray], repeats: int,
-                       barrier=None) -> tuple[float, float, list[float]]:
+                       barrier=None, consensus: str | None = None) -> tuple[float, float, list[float]]:
     """(start, end: :func:`time.monotonic`, each prediction's latency, s) of predicting every
     cloud ``repeats`` times with the model loaded and warmed up (compiled kernels, caches);
-    ``barrier``: waited on once warm, so that processes measured together start together."""
+    ``barrier``: waited on once warm, so that processes measured together start together;
+    ``consensus``: the opalign method's consensus rule, where not its model's own."""
     from ..methods.registry import load_model
 
     estimator = load_model(method, model)
+    if consensus:
+        estimator.consensus = consensus
     estimator.predict(clouds[0])
     if barrier is not None:
         barrier.wait()
@@ -110,25 +122,30 @@ def _timed_predictions(method: str, model: str, clouds: list[np.ndarray], repeat
     return start, time.monotonic(), latencies
 
 
-def _worker(method: str, model: str, clouds: list[np.ndarray], repeats: int, barrier, results) -> None:
+def _worker(method: str, model: str, clouds: list[np.ndarray], repeats: int, barrier, results,
+            consensus: str | None) -> None:
+    from ..runtime import quiet_runtime
+
+    quiet_runtime()  # a spawned interpreter starts with none of the command line's settings
     try:
-        results.put(_timed_predictions(method, model, clouds, repeats, barrier))
+        results.put(_timed_predictions(method, model, clouds, repeats, barrier, consensus))
     except BaseException as error:  # the parent raises it: a worker has no one to tell
         barrier.abort()
         results.put(f"{type(error).__name__}: {error}")
 
 
-def _throughput(method: str, model: str, clouds: list[np.ndarray], repeats: int, processes: int) -> dict:
+def _throughput(method: str, model: str, clouds: list[np.ndarray], repeats: int, processes: int,
+                consensus: str | None = None) -> dict:
     """{"predictions", "median_ms", "per_second"} of ``processes`` processes (spawned, each with
     its own model; 1: this process) predicting at once (:func:`_timed_predictions`); the time
     runs from the first one's start to the last one's end."""
     if processes == 1:
-        timed = [_timed_predictions(method, model, clouds, repeats)]
+        timed = [_timed_predictions(method, model, clouds, repeats, None, consensus)]
     else:
         # Spawned, not forked: a forked torch or OpenMP runtime may hang in the child.
         ctx = multiprocessing.get_context("spawn")
         barrier, results = ctx.Barrier(processes), ctx.Queue()
-        workers = [ctx.Process(target=_worker, args=(method, model, clouds, repeats, barrier, results))
+        workers = [ctx.Process(target=_worker, args=(method, model, clouds, repeats, barrier, results, consensus))
                    for _ in range(processes)]
         for worker in workers:
             worker.start()
@@ -150,15 +167,16 @@ def _throughput(method: str, model: str, clouds: list[np.ndarray], repeats: int,
 
 
 def format_predict_table(rows: list[dict]) -> str:
-    """Markdown: one line per method and number of processes, each method's throughput as a
-    ratio against the slowest at as many processes."""
+    """Markdown: one line per cloud, method and number of processes, each method's throughput as
+    a ratio against the slowest on the same clouds at as many processes."""
     slowest = {}
     for r in rows:
-        slowest[r["processes"]] = min(slowest.get(r["processes"], np.inf), r["per_second"])
-    lines = ["| method | model | category | points | processes | median latency ms | predictions/s "
-             "| x slowest | peak memory MiB |", "|---|---|---|---|---|---|---|---|---|"]
+        key = (r["cloud"], r["processes"])
+        slowest[key] = min(slowest.get(key, np.inf), r["per_second"])
+    lines = ["| cloud | points (median) | method | category | processes | median latency ms | predictions/s "
+             "| x slowest | peak memory MiB |", "|---|---:|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['method']} | {r['model']} | {r['category']} | {r['num_points']} | {r['processes']} "
-                     f"| {r['median_ms']:.1f} | {r['per_second']:.1f} | {r['per_second'] / slowest[r['processes']]:.1f} "
-                     f"| {r['peak_rss_mib']:.0f} |")
+        lines.append(f"| {r['cloud']} | {r['num_points']} | {r['method']} | {r['category']} | {r['processes']} "
+                     f"| {r['median_ms']:.1f} | {r['per_second']:.1f} "
+                     f"| {r['per_second'] / slowest[(r['cloud'], r['processes'])]:.1f} | {r['peak_rss_mib']:.0f} |")
     return "\n".join(lines)

@@ -52,6 +52,7 @@ import numpy as np
 from ..categories import JOINT_TYPES, get_category
 from ..errors import BadInputError, ShapeError, one_line
 from ..files import atomic_output
+from ..kernels.moments import cloud_bounds, cloud_scatter
 from .normalise import sample_indices
 from .scan import GroundTruth, Scan
 
@@ -154,12 +155,10 @@ def validate_points(
     num_bad, total = 0, np.zeros(3)
     low, high = np.full(3, np.inf), np.full(3, -np.inf)
     for start in range(0, n, _CHUNK):
-        chunk = np.asarray(points[start : start + _CHUNK], dtype=np.float64)
-        finite = np.isfinite(chunk).all(axis=1)
-        num_bad += int(chunk.shape[0] - np.count_nonzero(finite))
-        if num_bad == 0:
-            total += chunk.sum(axis=0)
-            low, high = np.minimum(low, chunk.min(axis=0)), np.maximum(high, chunk.max(axis=0))
+        bad, chunk_total, chunk_low, chunk_high = cloud_bounds(points[start : start + _CHUNK])
+        num_bad += bad
+        total += chunk_total
+        low, high = np.minimum(low, chunk_low), np.maximum(high, chunk_high)
     if num_bad:
         raise BadInputError(f"{num_bad} of {n} points have NaN or infinite coordinates", path)
     if np.all(low == high):
@@ -168,8 +167,7 @@ def validate_points(
     mean = total / n
     scatter = np.zeros((3, 3))
     for start in range(0, n, _CHUNK):
-        centred = np.asarray(points[start : start + _CHUNK], dtype=np.float64) - mean
-        scatter += centred.T @ centred
+        scatter += cloud_scatter(points[start : start + _CHUNK], mean)
     variances = np.linalg.eigvalsh(scatter / n)  # ascending
     if variances[1] <= _COLLINEAR_TOLERANCE**2 * variances[2]:
         raise BadInputError(f"all {n} points lie on one line: no pose can be defined", path)

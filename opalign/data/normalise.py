@@ -13,10 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..categories import JOINT_TYPES, PRISMATIC
 from ..errors import BadInputError, ShapeError
+from ..kernels.cells import nearest_reference
 
 __all__ = ["Normalisation", "sample_indices", "propagate_labels"]
 
@@ -25,10 +25,6 @@ MEAN_RADIUS = 0.5
 
 # Rows handled at once by the chunked loops below: bounded memory for clouds of any size.
 _CHUNK = 1 << 18
-# Fewer query points than this run on one thread: starting the query's worker threads costs more
-# than it saves (measured: 1,024 points 0.50 ms on one thread, 1.17 ms on two; 100,000 points
-# 49 ms and 31 ms).
-_PARALLEL_QUERY = 50_000
 
 # numpy's Generator.hypergeometric takes populations below 10**9 only.
 _MAX_SAMPLE_POPULATION = 10**9 - 1
@@ -208,16 +204,12 @@ def propagate_labels(
             raise ShapeError("rows", f"({len(labels_sampled)},) rows of points_all", rows.shape)
         labels[rows] = labels_sampled
         queried[rows] = False
-    tree = None
     for start in range(0, points_all.shape[0], _CHUNK):
         chunk = np.asarray(points_all[start : start + _CHUNK], dtype=np.float64)
         if not np.isfinite(chunk).all():
             raise BadInputError("points_all has NaN or infinite coordinates")
         ask = queried[start : start + chunk.shape[0]]
-        if not ask.any():
-            continue
-        tree = cKDTree(points_sampled) if tree is None else tree
-        asked = chunk if ask.all() else chunk[ask]
-        _, nearest = tree.query(asked, k=1, workers=-1 if asked.shape[0] >= _PARALLEL_QUERY else 1)
-        labels[start : start + chunk.shape[0]][ask] = labels_sampled[nearest]
+        if ask.any():
+            nearest = nearest_reference(chunk if ask.all() else chunk[ask], points_sampled)
+            labels[start : start + chunk.shape[0]][ask] = labels_sampled[nearest]
     return labels

@@ -44,24 +44,41 @@ class Observation:
 
 def observe(net, points: np.ndarray, num_points: int, seed: int, drop_strays: bool = True,
             part_icp: bool = False, template_frame: bool = False) -> Observation:
-    """Sample ``num_points`` of ``points`` (N, 3) (seeded; :func:`sample_indices`, or where
-    ``drop_strays`` :func:`opalign.data.strays.sample_without_strays`), normalise the sample as
-    training normalises its clouds, and run ``net.predict`` on it with the sample's sensor cues;
-    where ``part_icp``, refine its part poses (:func:`opalign.inference.refine_part_poses`);
-    where ``template_frame``, pose the parts from the template's frame
-    (:func:`opalign.inference.to_template_frame`)."""
+    """The :class:`Observation` of one seeded sample of ``points`` (N, 3); see :func:`observe_batch`."""
+    return observe_batch(net, points, num_points, [seed], drop_strays, part_icp, template_frame)[0]
+
+
+def observe_batch(net, points: np.ndarray, num_points: int, seeds, drop_strays: bool = True,
+                  part_icp: bool = False, template_frame: bool = False) -> list[Observation]:
+    """One :class:`Observation` per seed of ``seeds``: sample ``num_points`` of ``points`` (N, 3)
+    (seeded; :func:`sample_indices`, or where ``drop_strays``
+    :func:`opalign.data.strays.sample_without_strays`), normalise each sample as training
+    normalises its clouds, and run the samples through ``net.predict_batch`` in one pass, with
+    their sensor cues; where ``part_icp``, refine each estimate's part poses
+    (:func:`opalign.inference.refine_part_poses`); where ``template_frame``, pose the parts from
+    the template's frame (:func:`opalign.inference.to_template_frame`). Each observation's
+    timing_ms holds its share of the batch's time."""
     start = time.perf_counter()
-    rows = (sample_without_strays(points, num_points, seed) if drop_strays
-            else sample_indices(len(points), num_points, seed))
-    sample = np.asarray(points[rows], dtype=np.float64)
-    norm = Normalisation.from_points(sample)
-    points_norm = norm.to_norm(sample).astype(np.float32)
+    samples = []
+    for seed in seeds:
+        rows = (sample_without_strays(points, num_points, seed) if drop_strays
+                else sample_indices(len(points), num_points, seed))
+        sample = np.asarray(points[rows], dtype=np.float64)
+        norm = Normalisation.from_points(sample)
+        samples.append((rows, sample, norm, norm.to_norm(sample).astype(np.float32)))
     sampled = time.perf_counter()
-    estimate = net.predict(points_norm, cues=sensor_cues(norm.center))
-    if part_icp:
-        estimate = refine_part_poses(estimate, points_norm)
-    if template_frame:
-        estimate = to_template_frame(estimate, net.recon_head.template.detach().cpu().numpy())
+    estimates = net.predict_batch(np.stack([s[3] for s in samples]),
+                                  cues=np.stack([sensor_cues(s[2].center) for s in samples]))
+    template = net.recon_head.template.detach().cpu().numpy() if template_frame else None
+    observations = []
+    for (rows, sample, norm, points_norm), estimate in zip(samples, estimates):
+        if part_icp:
+            estimate = refine_part_poses(estimate, points_norm)
+        if template_frame:
+            estimate = to_template_frame(estimate, template)
+        observations.append(Observation(rows, sample, norm, estimate, {}))
     done = time.perf_counter()
-    return Observation(rows, sample, norm, estimate,
-                       {"sample": (sampled - start) * 1e3, "network": (done - sampled) * 1e3})
+    for obs in observations:
+        obs.timing_ms.update(sample=(sampled - start) * 1e3 / len(observations),
+                             network=(done - sampled) * 1e3 / len(observations))
+    return observations

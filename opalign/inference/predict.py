@@ -2,12 +2,14 @@
 
 A full scan holds more points than the network reads. Predict runs the stages on a few seeded
 samples (:data:`opalign.inference.consensus.SAMPLES`, or one where the calibration's rule says
-"one" or the scan is no larger than a sample), keeps one run by the consensus rule, and gives
-every input point the label of its nearest sampled point.
+"one" or the scan is no larger than a sample), the network on all of them in one batch, keeps
+one run by the consensus rule, and gives every input point the label of its nearest sampled
+point.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from typing import NamedTuple
 
@@ -19,7 +21,7 @@ from ..prediction import JointEstimate, PartPose
 from ..runtime import single_threaded
 from .calibration import NetCalibration
 from .consensus import SAMPLES, chosen_sample
-from .observe import Observation, observe
+from .observe import Observation, observe_batch
 from .stages import assemble
 
 
@@ -40,17 +42,20 @@ def sample_runs(net, calibration: NetCalibration, category: Category, points: np
                 seeds: range) -> list[SampleRun]:
     """The stages run on the sample of ``points`` (N, 3) float64 drawn with each of ``seeds``
     (one where the points are no more than a sample: every sample would hold them all)."""
+    seeds = seeds[:1] if len(points) <= num_points else seeds
+    # One cloud is too small work for two threads (opalign.runtime), for the network and for
+    # the articulation search's kernels alike; a batch of samples is not, for the network.
+    # A CUDA network is unaffected.
+    with contextlib.nullcontext() if len(seeds) > 1 else single_threaded():
+        observations = observe_batch(net, points, num_points, seeds, calibration.drop_strays,
+                                     calibration.part_icp, calibration.template_frame)
     runs = []
-    for seed in seeds[:1] if len(points) <= num_points else seeds:
-        # One cloud is too small work for two threads (opalign.runtime), for the network and
-        # for the articulation search's kernels alike; a CUDA network is unaffected.
-        with single_threaded():
-            obs = observe(net, points, num_points, seed, calibration.drop_strays, calibration.part_icp,
-                          calibration.template_frame)
+    with single_threaded():
+        for obs in observations:
             start = time.perf_counter()
             parts, joints, labels, cost = assemble(calibration, category, obs)
-        runs.append(SampleRun(obs, parts, joints, labels, cost,
-                              {**obs.timing_ms, "calibrate": (time.perf_counter() - start) * 1e3}))
+            runs.append(SampleRun(obs, parts, joints, labels, cost,
+                                  {**obs.timing_ms, "calibrate": (time.perf_counter() - start) * 1e3}))
     return runs
 
 

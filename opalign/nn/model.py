@@ -1,4 +1,4 @@
-"""OPAlignNet: the whole OP-Align network, for training (``forward``) and for one cloud (``predict``).
+"""OPAlignNet: the whole OP-Align network, for training (``forward``) and for prediction (``predict``, ``predict_batch``).
 
 Frames. Input points are rows in the normalised scan frame (the Method plugin centres and scales
 the scan; this module never sees metres). The network's own canonical frame is the
@@ -370,37 +370,46 @@ class OPAlignNet(nn.Module):
             slot_y=slot_y, assignment_cost=cost,
         )
 
-    @torch.no_grad()
     def predict(self, points, cues=None) -> PartLevelEstimate:
         """One cloud: points (N, 3) in the normalised frame (array-like), N >= 2; cues (2, 3)
-        its sensor cues (:func:`opalign.data.cues.sensor_cues`) or None.
+        its sensor cues (:func:`opalign.data.cues.sensor_cues`) or None. See :meth:`predict_batch`."""
+        pts = np.asarray(points, dtype=np.float32)
+        if pts.ndim != 2:
+            raise ShapeError("points", "(N, 3) with N >= 2", pts.shape)
+        return self.predict_batch(pts[None], None if cues is None else np.asarray(cues)[None])[0]
+
+    @torch.no_grad()
+    def predict_batch(self, points, cues=None) -> list[PartLevelEstimate]:
+        """Clouds of one size in one forward pass: points (B, N, 3) in their normalised frames
+        (array-like), N >= 2; cues (B, 2, 3) their sensor cues or None. One estimate per cloud,
+        each as the cloud alone would get it: eval mode computes nothing across the batch.
 
         Deterministic: eval mode (running normalisation statistics), farthest-point centres,
         the most-trained assignment (or the search before any training). The module's
         training flag is restored afterwards.
         """
         pts = torch.as_tensor(np.asarray(points, dtype=np.float32))
-        if pts.ndim != 2 or pts.shape[-1] != 3 or pts.shape[0] < 2:
-            raise ShapeError("points", "(N, 3) with N >= 2", tuple(pts.shape))
+        if pts.ndim != 3 or pts.shape[-1] != 3 or pts.shape[1] < 2:
+            raise ShapeError("points", "(B, N, 3) with N >= 2", tuple(pts.shape))
         if not torch.isfinite(pts).all():
             raise BadInputError("points contain NaN or infinite values")
         was_training = self.training
         self.eval()
         try:
-            cue = None if cues is None else torch.as_tensor(np.asarray(cues, dtype=np.float32))[None]
-            out = self(pts[None].to(self.assignments.device), assignment=self.fixed_assignment(),
+            cue = None if cues is None else torch.as_tensor(np.asarray(cues, dtype=np.float32))
+            out = self(pts.to(self.assignments.device), assignment=self.fixed_assignment(),
                        cues=None if cue is None else cue.to(self.assignments.device))
         finally:
             self.train(was_training)
-        return _estimate(out, self.config)
+        return [_estimate(out, self.config, b) for b in range(pts.shape[0])]
 
 
-def _estimate(out: OPAlignOutput, config: NetConfig) -> PartLevelEstimate:
-    """The input-frame estimate of the first cloud of a forward pass."""
+def _estimate(out: OPAlignOutput, config: NetConfig, b: int) -> PartLevelEstimate:
+    """The input-frame estimate of cloud ``b`` of a forward pass."""
     def np64(t: torch.Tensor) -> np.ndarray:
-        return t[0].detach().cpu().double().numpy()
+        return t[b].detach().cpu().double().numpy()
 
-    sigma = out.assignments[out.assignment[0]].cpu().numpy()
+    sigma = out.assignments[out.assignment[b]].cpu().numpy()
     R_o, t_o, centroid = np64(out.R_canon_cam), np64(out.t_canon), np64(out.centroid)
     R_part, t_part = part_poses(R_o, t_o, centroid, np64(out.motions.R), np64(out.motions.t),
                                 sigma, config.num_parts)
@@ -417,12 +426,12 @@ def _estimate(out: OPAlignOutput, config: NetConfig) -> PartLevelEstimate:
         pivots=(np64(px.pivots) - t_o) @ R_o + centroid,
         directions=np64(px.directions) @ R_o,
         states=relative_x - relative_y,
-        labels=out.part_x.seg[0].argmax(dim=-1).cpu().numpy().astype(np.int64),
-        seg=out.part_x.seg[0].detach().cpu().numpy(),
-        recon=out.recon[0].detach().cpu().numpy(),
-        anchor=int(out.anchor[0]),
+        labels=out.part_x.seg[b].argmax(dim=-1).cpu().numpy().astype(np.int64),
+        seg=out.part_x.seg[b].detach().cpu().numpy(),
+        recon=out.recon[b].detach().cpu().numpy(),
+        anchor=int(out.anchor[b]),
         assignment=sigma,
-        recon_labels=out.part_y.seg[0].argmax(dim=-1).cpu().numpy().astype(np.int64),
+        recon_labels=out.part_y.seg[b].argmax(dim=-1).cpu().numpy().astype(np.int64),
     )
 
 

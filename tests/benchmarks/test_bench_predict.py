@@ -16,9 +16,13 @@ def test_predict_bench_measures_both_methods_in_one_run():
     ballast = np.ones(3 << 26)
     rows = run_predict_bench(num_scans=2, repeats=1)
     del ballast
-    assert [(r["method"], r["processes"]) for r in rows] == [(m, n) for m in ("icp", "opalign") for n in (1, 2)]
+    assert [(r["cloud"], r["method"], r["processes"]) for r in rows] == [
+        (c, m, n) for c in ("sample", "full scan") for m in ("icp", "opalign", "opalign --consensus one")
+        for n in (1, 2)]
     for r in rows:
-        assert r["model"] == "shipped" and r["num_points"] == 1024 and r["category"] == "suitcase"
+        assert r["model"] == "shipped" and r["category"] == "suitcase"
+        # A generated suitcase scan holds tens of thousands of object points.
+        assert r["num_points"] == 1024 if r["cloud"] == "sample" else r["num_points"] > 20_000
         # Each process predicts both clouds once.
         assert r["predictions"] == 2 * r["processes"]
         for key in ("median_ms", "per_second", "peak_rss_mib"):
@@ -28,12 +32,12 @@ def test_predict_bench_measures_both_methods_in_one_run():
         assert 50 < r["peak_rss_mib"] < 1400
     table = format_predict_table(rows).splitlines()
     assert table[0].split("|")[1:-1] == [
-        " method ", " model ", " category ", " points ", " processes ", " median latency ms ", " predictions/s ",
-        " x slowest ", " peak memory MiB "]
+        " cloud ", " points (median) ", " method ", " category ", " processes ", " median latency ms ",
+        " predictions/s ", " x slowest ", " peak memory MiB "]
     assert len(table) == 2 + len(rows)
-    for n in (1, 2):
-        # The ratio is against the slowest method at as many processes.
-        at_n = [r for r in rows if r["processes"] == n]
+    for cloud, n in [(c, n) for c in ("sample", "full scan") for n in (1, 2)]:
+        # The ratio is against the slowest method on the same clouds at as many processes.
+        at_n = [r for r in rows if r["processes"] == n and r["cloud"] == cloud]
         slowest = min(at_n, key=lambda r: r["per_second"])
         assert table[2 + rows.index(slowest)].split("|")[8].strip() == "1.0"
         other = max(at_n, key=lambda r: r["per_second"])

@@ -240,12 +240,22 @@ def test_predict_keeps_the_sample_prediction_its_consensus_rule_chooses(rule):
     assert all(cost is None for _, cost in candidates)
     assert len({pred.parts[0].rotation.tobytes() for pred, _ in candidates}) == SAMPLES
     rotations = np.stack([[p.rotation for p in pred.parts] for pred, _ in candidates])
-    expected = candidates[0 if rule == "one" else chosen_sample(rule, rotations, [c for _, c in candidates])][0]
+    chosen = 0 if rule == "one" else chosen_sample(rule, rotations, [c for _, c in candidates])
     pred = method.predict(points)
-    a, b = pred.to_dict(), expected.to_dict()
-    timing = a.pop("timing_ms")
-    b.pop("timing_ms")
-    assert a == b
+    # predict runs one sample or a batch of three through the network: float32 rounding may
+    # differ with the batch's size, by far less than the samples differ from each other.
+    gaps = [max(np.abs(p.rotation - q.rotation).max() for p, q in zip(pred.parts, cand.parts))
+            for cand, _ in candidates]
+    assert int(np.argmin(gaps)) == chosen and gaps[chosen] < 1e-5 < min(np.delete(gaps, chosen))
+    expected = candidates[chosen][0]
+    np.testing.assert_array_equal(pred.segmentation, expected.segmentation)
+    for got, want in zip(pred.parts + pred.joints, expected.parts + expected.joints):
+        for key, value in vars(want).items():
+            if isinstance(value, np.ndarray):
+                np.testing.assert_allclose(getattr(got, key), value, atol=1e-5)
+            else:
+                assert getattr(got, key) == pytest.approx(value, abs=1e-5), key
+    timing = pred.timing_ms
     assert timing["total"] == pytest.approx(sum(v for k, v in timing.items() if k != "total"))
     few = points[np.random.default_rng(0).choice(len(points), method.num_points_, replace=False)]
     assert len(method.sample_predictions(few, SAMPLES)) == 1

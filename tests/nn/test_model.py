@@ -112,6 +112,22 @@ def test_predict_contract():
         net.predict(bad)
 
 
+def test_a_batch_predicts_each_cloud_as_alone():
+    net = tiny("basket")
+    clouds = np.stack([cloud(seed=s) for s in (3, 4, 5)])
+    cues = np.array([[[0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]] * 3)
+    batch = net.predict_batch(clouds, cues)
+    assert len(batch) == 3
+    for x, c, est in zip(clouds, cues, batch):
+        alone = net.predict(x, cues=c)
+        assert est.anchor == alone.anchor and (est.labels == alone.labels).all()
+        np.testing.assert_allclose(est.R_cam_part, alone.R_cam_part, atol=1e-5)
+        np.testing.assert_allclose(est.t_cam_part, alone.t_cam_part, atol=1e-5)
+        np.testing.assert_allclose(est.states, alone.states, atol=1e-5)
+    with pytest.raises(ShapeError):
+        net.predict_batch(clouds[0])
+
+
 def test_states_describe_the_relative_part_motion():
     """Revolute: child = rotation about the joint direction by the state, times parent.
     Prismatic: same rotation, child shifted by state * direction."""
