@@ -18,7 +18,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import opalign  # noqa: E402,F401  (sets the OpenMP wait policy before torch and numba load)
+from opalign.runtime import quiet_runtime  # noqa: E402
+
+quiet_runtime()  # the command line's settings, before torch or numba loads
 from opalign.benchmarks.generate import run_generate_bench  # noqa: E402
 from opalign.benchmarks.kernels import format_kernel_table, run_kernel_bench  # noqa: E402
 from opalign.benchmarks.predict import format_predict_table, run_predict_bench  # noqa: E402

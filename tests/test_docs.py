@@ -102,3 +102,12 @@ def test_every_name_in_the_api_page_exists():
         except (ImportError, AttributeError):
             missing.append(name)
     assert not missing, f"docs/api.md names what does not exist: {missing}"
+
+
+def test_the_settings_page_is_current():
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "write_settings.py"), "--check"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

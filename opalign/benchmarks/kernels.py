@@ -88,7 +88,7 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
     from ..kernels import icosahedral_rotations, knn, nearest_neighbour, rodrigues, select_anchor
     from ..kernels.grid import pair_costs
     from ..inference.search import TAU_FRACTION, part_grid
-    from ..calibrate.template import TEMPLATE_POINTS
+    from ..calibrate import CalibrationConfig
 
     cores = len(os.sched_getaffinity(0))
     numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, cores))
@@ -161,7 +161,8 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
 
     # The articulation search: one part's costs under 32 states of a joint (grid and tree prebuilt,
     # as both are at predict once a model is loaded).
-    part = _drawer_cloud(rng, TEMPLATE_POINTS).astype(np.float32)
+    template_points = CalibrationConfig().template_points
+    part = _drawer_cloud(rng, template_points).astype(np.float32)
     queries = np.ascontiguousarray(y[::2])
     angles = np.linspace(-1.5, 1.5, 32)
     turns = rodrigues(np.tile([1.0, 0.0, 0.0], (len(angles), 1)), angles).astype(np.float32)
@@ -176,7 +177,7 @@ def run_kernel_bench(repeats: int = 30, seed: int = 0) -> list[dict]:
         return [np.sum(1 - np.exp(-part_tree.query(queries @ r.T)[0] ** 2 / tau ** 2)) for r in turns]
 
     rows.append(_row(
-        f"articulation costs 32 states x {len(queries)} points, {TEMPLATE_POINTS}-point part",
+        f"articulation costs 32 states x {len(queries)} points, {template_points}-point part",
         _median_ms(lambda: grid.motion_costs(queries, floor, turns, offsets, tau), repeats),
         "scipy cKDTree query (prebuilt), 32 queries",
         _median_ms(tree_costs, repeats),

@@ -8,6 +8,8 @@ them to the category's conventions, fitted from a few labelled scans. Modules:
 :func:`calibrate_net`). Nothing outside this package reads ground truth.
 """
 
-from .stages import CALIBRATION_STAGES, DEFAULT_CONSENSUS, calibrate_net, calibrate_stages, check_stages
+from .config import CalibrationConfig, calibration_config
+from .stages import CALIBRATION_STAGES, calibrate_net, calibrate_stages, check_stages
 
-__all__ = ["CALIBRATION_STAGES", "DEFAULT_CONSENSUS", "calibrate_net", "calibrate_stages", "check_stages"]
+__all__ = ["CALIBRATION_STAGES", "CalibrationConfig", "calibrate_net", "calibrate_stages", "calibration_config",
+           "check_stages"]

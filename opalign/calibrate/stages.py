@@ -24,15 +24,16 @@ from ..inference.stages import assembled_joints, assembled_parts, find_net_joint
 from .paper import canonical_joints, fit_mode, instance_folds, mean_joints, observed
 from .supervised import (better_second_mode, best_template, fit_frames, fit_search_steps, fit_second_mode,
                          fit_state_correction)
-from .template import CELL_SHARES, joints_in, template_of, template_points
+from .config import CalibrationConfig
+from .template import joints_in, template_of, template_points
 from ..inference.search import UNITS, metres_per_unit
 
 #: The calibration's stage sets. "paper": the OP-Align paper's own calibration (label
 #: permutation, per-part offsets by RANSAC, each joint axis's source); predict reads one plain
 #: sample. "default": what ships: the paper's calibration, and three label-free predict steps:
 #: the stray filter (:mod:`opalign.data.strays`), the parts posed from the template's frame
-#: (:mod:`opalign.inference.template_frame`), and the medoid of three samples
-#: (:data:`DEFAULT_CONSENSUS`). "supervised": every stage of :mod:`opalign.calibrate.supervised`
+#: (:mod:`opalign.inference.template_frame`), and the consensus over samples
+#: (``CalibrationConfig.consensus``). "supervised": every stage of :mod:`opalign.calibrate.supervised`
 #: too: opt-in, and reported apart.
 CALIBRATION_STAGES = ("paper", "default", "supervised")
 
@@ -40,21 +41,21 @@ CALIBRATION_STAGES = ("paper", "default", "supervised")
 def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: int = 0,
                   on_scan: Callable[[], None] | None = None, second_mode: bool = True,
                   frames: bool = True, template: bool = True, units_tried: Sequence[str] = UNITS,
-                  cell_shares: Sequence[float] = CELL_SHARES, deadline: float | None = None,
-                  states: bool = True, drop_strays: bool = True, part_icp: bool = False,
-                  template_frame: bool = False) -> NetCalibration:
+                  deadline: float | None = None, states: bool = True, drop_strays: bool = True,
+                  part_icp: bool = False, template_frame: bool = False,
+                  config: CalibrationConfig = CalibrationConfig()) -> NetCalibration:
     """Calibrate a trained network on training scans with GT (the module docstring's steps).
 
     scans: :class:`opalign.train.data.CalibrationScan` records (points (K, 3) scan frame, rows
     into the scan's points, its GT); num_points, seed: the predict sampling. ``on_scan`` is
     called after each scan's prediction. ``second_mode``: look for a second frame mode;
     ``frames``: fit the object frame's corrections (box frame, view prior); ``template``: fit the
-    articulation search's part template, built in
-    each of ``units_tried`` (:data:`opalign.inference.search.UNITS`) at each of ``cell_shares``
-    (:data:`opalign.calibrate.template.CELL_SHARES`), the first of each the incumbent, and whether
-    to search again (:data:`SEARCH_STEPS`: from the root's faces, from its shifts, with the
-    template stretched); ``states``: fit the state correction (all four False:
-    the paper's calibration). ``drop_strays``, ``part_icp``, ``template_frame``: how predict observes a scan
+    articulation search's part template, built in each of ``units_tried``
+    (:data:`opalign.inference.search.UNITS`) at each of ``config.cell_shares``, the first of
+    each the incumbent, and whether to search again (``config.search_steps``: from the root's
+    faces, from its shifts, with the template stretched); ``states``: fit the state correction
+    (all four False: the paper's calibration); ``config``: the thresholds, gains and grids of
+    those four (:class:`CalibrationConfig`). ``drop_strays``, ``part_icp``, ``template_frame``: how predict observes a scan
     (:func:`observe`), which the calibration observes its scans with and keeps.
     ``deadline``: the :func:`time.monotonic` time by which the template's builds must end (a
     training run's time budget): a build after the first is tried only where the longest one
@@ -93,7 +94,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     # The views' second mode measures each scan against the other instances' views: it needs several.
     for with_views in ((False, True) if cross_validated else (False,)) if second_mode else ():
         found = fit_second_mode(calibration, observations, labels_gt, R_gt, t_gt, scan_axes, scan_pivots,
-                                 groups, seed, with_views)
+                                 groups, seed, with_views, config)
         if found is not None:
             second, in_second, chosen = found
             seconds.append((dataclasses.replace(
@@ -114,14 +115,14 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
             # The template built, its uses all off until its cross-validation (the view prior may
             # choose its turns by its fit), and fitted with the frames.
             points, in_units = pooled(units)
-            templates = {k: template_of(cat, points, in_units, np.flatnonzero(fold != k), seed, units, share)
+            templates = {k: template_of(cat, points, in_units, np.flatnonzero(fold != k), seed, units, share, config)
                          for k in np.unique(fold)}
             trial = dataclasses.replace(base, template=template_of(cat, points, in_units, np.arange(S), seed,
-                                                                    units, share))
-            fit_frames(trial, cat, observations, labels_gt, R_gt, fold, templates, frames, modes)
+                                                                    units, share, config))
+            fit_frames(trial, cat, observations, labels_gt, R_gt, fold, templates, frames, modes, config)
             return trial
 
-        builds = [(units, share) for units in units_tried for share in cell_shares]
+        builds = [(units, share) for units in units_tried for share in config.cell_shares]
         total, longest = len(builds) + (len(seconds) > 1), None
 
         def timed(*args) -> NetCalibration | None:
@@ -140,18 +141,18 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
             if trial is None:
                 break
             trials.append(trial)
-        calibration = best_template(trials)
+        calibration = best_template(trials, config.min_template_gain)
         tried = len(trials)
         if len(seconds) > 1:
             # The views' second mode, with the template built the chosen way.
             trial = timed(*seconds[1], calibration.template.units, calibration.template.cell_share)
             if trial is not None:
-                calibration, tried = better_second_mode(calibration, trial), tried + 1
+                calibration, tried = better_second_mode(calibration, trial, config.min_template_gain), tried + 1
         if tried < total:
             warnings.warn(f"calibration: the time budget left room for {tried} of the part template's {total} "
                           f"builds; a longer time limit tries them all", RuntimeWarning, stacklevel=2)
     elif cross_validated:
-        fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames, modes)
+        fit_frames(calibration, cat, observations, labels_gt, R_gt, fold, None, frames, modes, config)
 
     # Score both axis sources on the training scans with the frames just fitted (the parts, and the
     # search where it is kept, do not depend on them).
@@ -171,15 +172,11 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
         best = int(np.argmin(medians))
         calibration.joint_source[k], calibration.direction_error_deg[k] = candidates[best], medians[best]
     if template and cross_validated:
-        calibration = fit_search_steps(calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
+        calibration = fit_search_steps(calibration, cat, observations, scans, labels_gt, R_gt, fold, seed, config)
     if states and cross_validated:
         calibration.state_correction = fit_state_correction(calibration, cat, observations, scans, labels_gt, R_gt,
-                                                             fold, seed)
+                                                             fold, seed, config)
     return calibration
-
-
-#: The consensus rule of the default stages, chosen on the validation split (docs/results.md).
-DEFAULT_CONSENSUS = "medoid"
 
 
 def check_stages(stages: str) -> str:
@@ -190,15 +187,18 @@ def check_stages(stages: str) -> str:
 
 
 def calibrate_stages(net, scans: Sequence, category: str, num_points: int, stages: str, seed: int = 0,
-                     on_scan: Callable[[], None] | None = None, deadline: float | None = None) -> NetCalibration:
-    """:func:`calibrate_net` with the stage set ``stages`` (:data:`CALIBRATION_STAGES`) on the
-    labelled scans ``scans``; without any, the network's :func:`learned_frame`."""
+                     on_scan: Callable[[], None] | None = None, deadline: float | None = None,
+                     config: CalibrationConfig = CalibrationConfig()) -> NetCalibration:
+    """:func:`calibrate_net` with the stage set ``stages`` (:data:`CALIBRATION_STAGES`) and the
+    settings ``config`` on the labelled scans ``scans``; without any, the network's
+    :func:`learned_frame`."""
     full = check_stages(stages) == "supervised"
     if not scans:
         return learned_frame(get_category(category))
     observed = {"paper": {"drop_strays": False},
                 "default": {"template_frame": True}}.get(stages, {})
     calibration = calibrate_net(net, scans, category, num_points, seed, on_scan=on_scan, second_mode=full,
-                                frames=full, template=full, states=full, deadline=deadline, **observed)
-    consensus = DEFAULT_CONSENSUS if stages == "default" else calibration.consensus
+                                frames=full, template=full, states=full, deadline=deadline, config=config,
+                                **observed)
+    consensus = config.consensus if stages == "default" else calibration.consensus
     return dataclasses.replace(calibration, labelled_scans=len(scans), consensus=consensus)

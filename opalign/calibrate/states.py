@@ -7,16 +7,11 @@ import numpy as np
 from ..errors import ShapeError
 
 
-#: The line is fitted again without the scans whose residual exceeds TRIM times the median
-#: absolute residual of the first fit: a scan whose object frame is a turn off (a drawer seen
-#: from its side) has a state that no line mends.
-TRIM = 3.0
-
-
-def fit_lines(predicted: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def fit_lines(predicted: np.ndarray, target: np.ndarray, trim: float) -> tuple[np.ndarray, np.ndarray]:
     """(slope (J,), offset (J,)) float64: per joint, the least-squares line target ~ slope x
     predicted + offset over the scans, fitted again without those whose residual exceeds
-    :data:`TRIM` times the median absolute residual. predicted, target (S, J) float64, S >= 2;
+    ``trim`` times the median absolute residual (a scan whose object frame is a turn off, a
+    drawer seen from its side, has a state that no line mends). predicted, target (S, J) float64, S >= 2;
     a joint whose predicted states barely vary keeps slope 1 and takes the mean shift."""
     predicted, target = np.asarray(predicted, dtype=np.float64), np.asarray(target, dtype=np.float64)
     if predicted.ndim != 2 or predicted.shape != target.shape or len(predicted) < 2:
@@ -30,5 +25,5 @@ def fit_lines(predicted: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np
             else:
                 slope[k], offset[k] = np.polyfit(x[keep], y[keep], 1)
             residual = np.abs(y - (slope[k] * x + offset[k]))
-            keep = residual <= TRIM * max(float(np.median(residual)), 1e-12)
+            keep = residual <= trim * max(float(np.median(residual)), 1e-12)
     return slope, offset

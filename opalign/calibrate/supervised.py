@@ -3,19 +3,20 @@
 Opt-in (``--stages supervised``) and reported apart. In the order they are fitted:
 
 - the second frame mode (:mod:`opalign.inference.frame_modes`): labelled scans whose part is
-  more than :data:`OTHER_MODE_DEG` off under the first mode get their own offsets and joints,
+  more than ``other_mode_deg`` off under the first mode get their own offsets and joints,
   and a classifier that tells the mode; kept where five-fold cross-validation lowers the mean
-  part rotation error by :data:`MIN_SECOND_MODE_GAIN_DEG`;
+  part rotation error by ``min_second_mode_gain_deg``;
 - the object frame's corrections: the face snap (:mod:`opalign.inference.face_snap`) and the
   viewpoint prior (:mod:`opalign.inference.viewpoint`), kept where instance-grouped
-  cross-validation lowers the error by :data:`MIN_FRAME_GAIN_DEG`;
+  cross-validation lowers the error by ``min_frame_gain_deg``;
 - the part template of the articulation search (:mod:`opalign.calibrate.template`), its label
-  margin, search margin and state prior (:data:`LABEL_BIASES`, :data:`SEARCH_BIASES`,
-  :data:`STATE_PRIORS`);
-- the search's restarts (:data:`SEARCH_STEPS`), each kept by its gain;
+  margin, search margin and state prior (``label_biases``, ``search_biases``,
+  ``state_priors``);
+- the search's restarts (``search_steps``), each kept by its gain;
 - the state lines (:mod:`opalign.inference.state_lines`).
 
-Every choice is cross-validated on the labelled scans, grouped by instance.
+Every choice is cross-validated on the labelled scans, grouped by instance. The thresholds,
+gains and grids are :class:`opalign.calibrate.config.CalibrationConfig`'s.
 """
 
 from __future__ import annotations
@@ -35,116 +36,30 @@ from ..inference.observe import Observation
 from ..inference.search import PartTemplate, fit_articulation, metres_per_unit, part_labels, posed_sqdist
 from ..inference.stages import assembled_joints, assembled_parts, snapped_frames, turn_costs, turn_features_of
 from ..inference.state_lines import StateCorrection
-from ..inference.turn_features import TURN_HIDDEN, TURN_PENALTY
-from ..inference.viewpoint import TEMPLATE_WEIGHTS, ViewPrior, block_of
+from ..inference.viewpoint import ViewPrior, block_of
+from .config import CalibrationConfig
 from .modes import cross_validated_modes, fit_classifier, fit_hidden_classifier
 from .paper import canonical_joints, fit_mode, instance_folds, mean_joints, mean_rotation, observed, part_errors, scored
 from .states import fit_lines
 from .template import joints_in, template_of, template_points
 
 
-#: A training scan with a part whose rotation error under the first mode exceeds this (degrees)
-#: is in another mode: a frame turned by a near-symmetry, or a door hinged on the other side,
-#: not a noisy one.
-OTHER_MODE_DEG = 90.0
-
-
-#: Fewest training scans (and share of them) that a second mode is fitted on.
-MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE = 10, 0.1
-
-
-#: Cross-validated drop of the training scans' mean part rotation error (degrees) that a second
-#: mode must bring to be kept.
-MIN_SECOND_MODE_GAIN_DEG = 2.0
-
-
-#: Cross-validated gains that make predict take the articulation search's labels (mean part
-#: IoU), and its child poses and joint states (mean part rotation error, degrees).
-MIN_TEMPLATE_IOU_GAIN, MIN_TEMPLATE_ROTATION_GAIN_DEG = 0.01, 0.5
-
-
-#: Cross-validated drop of the mean part rotation error (degrees) that keeps a correction of the
-#: object frame; of corrections within FRAME_TIE_DEG of the best, the simplest is kept.
-MIN_FRAME_GAIN_DEG, FRAME_TIE_DEG = 1.0, 0.5
-
-
-#: A training scan's candidate turn within this many degrees of its GT object rotation is the
-#: right one the turn classifier learns (the turns are 90 degrees or more apart); a scan with
-#: none is left out.
-RIGHT_TURN_DEG = 45.0
-
-
-#: Margins of the search's labels tried (tau^2 of squared distance, positive favours the root):
-#: on 40-80 test scans of each shipped model, the best lay between 0.02 and 0.1 and moved the
-#: mean IoU by up to 8 points, a few hundredths of tau^2 already by several.
-LABEL_BIASES = (-0.05, -0.02, 0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.4)
-
-
-#: Margins of the search's cost tried (tau^2; :class:`opalign.inference.search.PartTemplate`):
-#: on 60 test scans each, 0.2 lowered the oven's mean part rotation error from 20.9 to 16.6
-#: degrees and 0.05 the washer's from 11.8 to 10.2, where the scissors' moved by 0.2.
-SEARCH_BIASES = (0.0, 0.05, 0.1, 0.2, 0.4)
-
-
-#: Weights of the search's state prior tried (:class:`opalign.inference.search.PartTemplate`): on
-#: 60 test scans each, 0.01 lowered the basket's mean part rotation error from 30.1 to 26.9
-#: degrees and the eyeglasses' from 9.8 to 8.6 (handles and temples that show few points), 0.03
-#: raised the safe's from 18.5 to 22.2 (a door held half open).
-STATE_PRIORS = (0.0, 0.003, 0.01, 0.03)
-
-
-#: Gain (IoU percentage points less rotation degrees, cross-validated) that keeps a template
-#: built in a more elaborate way (:func:`best_template`).
-MIN_TEMPLATE_GAIN = 1.0
-
-
-#: Cross-validated drop of the mean part rotation error (degrees; for a prismatic joint, of the
-#: mean part translation error, metres) that keeps a joint's state correction
-#: (:mod:`opalign.inference.state_lines`). Lower than the template's gains: its two numbers per joint are
-#: fitted on every training scan, so a small gain is not noise; the shipped laptop's 500 scans
-#: gave 4.26 -> 3.86 degrees.
-MIN_STATE_CORRECTION_GAIN_DEG, MIN_STATE_CORRECTION_GAIN_M = 0.25, 0.001
-
-
-#: Cross-validated drop of the mean part rotation error (degrees) that keeps the root's faces
-#: (:func:`opalign.inference.search.search_from_faces`): on 60 test scans of each shipped model,
-#: the suitcase's went from 6.47 to 4.73, the safe's from 18.48 to 16.27, the oven's from 11.34
-#: to 10.74, where the drawer's rose (a turn of 90 degrees, which faces cannot tell).
-MIN_ROOT_FACES_GAIN_DEG = 0.5
-
-
-#: The same for the root's shifts (:func:`opalign.inference.search.search_from_shifts`), which cost
-#: predict eight more searches: cross-validated, the safe's went from 12.42 to 10.15, the laptop's
-#: from 5.19 to 4.62, where the oven's (6.09 to 5.69) and the basket's (23.45 to 23.48) were not
-#: kept.
-MIN_ROOT_SHIFTS_GAIN_DEG = 0.5
-
-
-#: The same for the template's stretches (:func:`opalign.inference.search.search_from_stretches`),
-#: which cost predict eight more searches.
-MIN_STRETCHES_GAIN_DEG = 0.5
-
-
-#: The search's further steps, in the order predict's calibration fits them, by their
-#: NetCalibration flag (``<step>`` and ``<step>_cross_validated``), and the gain that keeps each.
-SEARCH_STEPS = {"root_faces": MIN_ROOT_FACES_GAIN_DEG, "root_shifts": MIN_ROOT_SHIFTS_GAIN_DEG,
-                "stretches": MIN_STRETCHES_GAIN_DEG}
-
-
 def fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, axes, pivots, groups,
-                     seed: int, with_views: bool = False) -> tuple[SecondMode, np.ndarray, np.ndarray] | None:
+                     seed: int, with_views: bool = False, config: CalibrationConfig = CalibrationConfig()
+                     ) -> tuple[SecondMode, np.ndarray, np.ndarray] | None:
     """(the second frame mode, in_second (S,) bool: the training scans in it, chosen (S,) bool:
     the scans its classifier puts in it when fitted without their fold), or None where there is
     none worth keeping (module docstring). R_gt (S, P, 3, 3), t_gt (S, P, 3) network
     units: the scans' GT poses; axes, pivots (S, J, 3): their canonical joints, network units;
     groups (S,) int or None: each scan's object instance, for the cross-validation's folds;
     with_views: whether the classifier reads each mode's distance to the training views too
-    (:func:`mode_features`; the scans must show more than one instance)."""
+    (:func:`mode_features`; the scans must show more than one instance); config: the thresholds
+    (:class:`CalibrationConfig`, ``other_mode_deg``, ``min_second_mode_*``)."""
     S = R_gt.shape[0]
     first_errors = part_errors(first.parts, first.net_labels, observations, R_gt)
     error_first = first_errors.mean(axis=1)
-    other = np.flatnonzero(first_errors.max(axis=1) > OTHER_MODE_DEG)
-    if len(other) < max(MIN_SECOND_MODE_SCANS, MIN_SECOND_MODE_SHARE * S):
+    other = np.flatnonzero(first_errors.max(axis=1) > config.other_mode_deg)
+    if len(other) < max(config.min_second_mode_scans, config.min_second_mode_share * S):
         return None
     labels, parts = fit_mode(observations, labels_gt, R_gt, t_gt, other, seed)
     errors = np.stack([error_first, part_errors(parts, labels, observations, R_gt).mean(axis=1)], axis=1)
@@ -160,16 +75,12 @@ def fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, 
         return None
     chosen = cross_validated_modes(features, in_second, groups, seed=seed)
     error_chosen = np.where(chosen, errors[:, 1], errors[:, 0]).mean()
-    if error_chosen > error_first.mean() - MIN_SECOND_MODE_GAIN_DEG:
+    if error_chosen > error_first.mean() - config.min_second_mode_gain_deg:
         return None
     second = SecondMode(parts, labels, *mean_joints(axes, pivots, np.flatnonzero(in_second)),
                         fit_classifier(features, in_second), float(in_second.mean()), float(error_first.mean()),
                         float(error_chosen), None if views is None else views.copy())
     return second, in_second, chosen
-
-
-#: The turn classifiers the calibration tries (:func:`_turn_classifier`), simple to elaborate.
-CLASSIFIERS = ("linear", "hidden")
 
 
 def _way_name(box: bool, weight: float | None, classifier: str | None = None, sides: int = 1) -> str:
@@ -183,9 +94,10 @@ def _way_name(box: bool, weight: float | None, classifier: str | None = None, si
     return ", ".join(words) or "network"
 
 
-def _turn_classifier(candidates: list, rows: np.ndarray, kind: str = "linear") -> ModeClassifier | None:
-    """The turn classifier of ``kind`` (:data:`CLASSIFIERS`: a logistic regression on the
-    features, or over :data:`opalign.inference.turn_features.TURN_HIDDEN` hidden units, which tells more
+def _turn_classifier(candidates: list, rows: np.ndarray, kind: str = "linear",
+                     config: CalibrationConfig = CalibrationConfig()) -> ModeClassifier | None:
+    """The turn classifier of ``kind`` (``CalibrationConfig.classifiers``: a logistic regression on the
+    features, or over ``config.turn_hidden`` hidden units, which tells more
     where the calibration scans are many, and overfits where they are few) fitted on the
     candidates of the scans ``rows``; each of ``candidates`` is a scan's (features
     (T, TURN_FEATURES), index of its right turn or -1), or None (one candidate). None where the
@@ -200,21 +112,21 @@ def _turn_classifier(candidates: list, rows: np.ndarray, kind: str = "linear") -
         return None
     if kind == "linear":
         return fit_classifier(np.concatenate(X), np.concatenate(y))
-    return fit_hidden_classifier(np.concatenate(X), np.concatenate(y), TURN_HIDDEN, TURN_PENALTY)
+    return fit_hidden_classifier(np.concatenate(X), np.concatenate(y), config.turn_hidden, config.turn_penalty)
 
 
-def _fit_label_bias(sqdists: list, taus: Sequence[float], labels_gt, fold: np.ndarray, P: int
-                    ) -> tuple[float, float]:
-    """(the margin of :data:`LABEL_BIASES` with the best mean part IoU over all the scans, that
+def _fit_label_bias(sqdists: list, taus: Sequence[float], labels_gt, fold: np.ndarray, P: int,
+                    biases: Sequence[float]) -> tuple[float, float]:
+    """(the margin of ``biases`` with the best mean part IoU over all the scans, that
     mean cross-validated: each fold scored at the margin best on the other folds). sqdists:
     each scan's (P, n) squared distances to its posed template parts, its template's tau in
     ``taus``; labels_gt, each scan's GT labels of the sample; fold (S,) each scan's fold."""
     ious = np.array([[matched_part_ious(part_labels(sqdist, tau, bias), gt, P)[1].mean()
-                      for bias in LABEL_BIASES] for sqdist, tau, gt in zip(sqdists, taus, labels_gt)])
+                      for bias in biases] for sqdist, tau, gt in zip(sqdists, taus, labels_gt)])
     held_out = np.empty(len(sqdists))
     for k in np.unique(fold):
         held_out[fold == k] = ious[fold == k, int(np.argmax(ious[fold != k].mean(axis=0)))]
-    return LABEL_BIASES[int(np.argmax(ious.mean(axis=0)))], float(held_out.mean())
+    return biases[int(np.argmax(ious.mean(axis=0)))], float(held_out.mean())
 
 
 def _searches(template: PartTemplate, cat: Category, R: np.ndarray, t: np.ndarray, obs: Observation,
@@ -229,16 +141,17 @@ def _searches(template: PartTemplate, cat: Category, R: np.ndarray, t: np.ndarra
 
 
 def _fit_search_setting(cat: Category, observations, R_gt: np.ndarray, labels_gt, fold: np.ndarray, templates: dict,
-                        chosen: list, rotation: float, name: str, values: Sequence[float]) -> tuple[float, list, float]:
+                        chosen: list, rotation: float, name: str, values: Sequence[float], gain_deg: float
+                        ) -> tuple[float, list, float]:
     """(the value of the search's setting ``name`` (a :class:`PartTemplate` field) among ``values``,
     each scan's (network parts, :func:`_searches`) at it, their mean error): the value whose best
     search lowers the training scans' mean part rotation error most, where it does so by
-    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` over the templates' own (``values[0]``). chosen: each
+    ``gain_deg`` over the templates' own (``values[0]``). chosen: each
     scan's (network parts, searches) with its fold's template at its own value, from the frame the
     chosen correction gives; rotation: their mean error at the best of the searches."""
     P = cat.num_parts
     # A value must beat the templates' own by the gain, and any value before it.
-    best, threshold = (values[0], chosen, rotation), rotation - MIN_TEMPLATE_ROTATION_GAIN_DEG
+    best, threshold = (values[0], chosen, rotation), rotation - gain_deg
     for value in values[1:]:
         at_value = {k: dataclasses.replace(template, **{name: value}) for k, template in templates.items()}
         tried = []
@@ -268,42 +181,44 @@ class _SnappedFrame:
 
 
 def fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt: np.ndarray, fold: np.ndarray,
-                templates: dict | None, frames: bool, modes: np.ndarray | None = None) -> None:
+                templates: dict | None, frames: bool, modes: np.ndarray | None = None,
+                config: CalibrationConfig = CalibrationConfig()) -> None:
     """Fit ``cal``'s object frame corrections (the box frame, the view prior) and its template's
     uses (module docstring) by instance-grouped cross-validation, each fold turned by the other
     folds' views and searched with their template. R_gt (S, P, 3, 3): the scans' GT part
     rotations; fold (S,): each scan's fold; templates: each fold's template, built without it, or
     None (no template: the frame corrections alone); frames: whether to try the corrections;
     modes (S,) bool: each scan's frame mode as the second mode's classifier fitted without its
-    fold chooses it (:func:`fit_second_mode`), or None (no second mode).
+    fold chooses it (:func:`fit_second_mode`), or None (no second mode); config: the gains and
+    grids (:class:`CalibrationConfig`).
 
     The choices are made together, since the search moves the parts that a frame correction
     leaves wrong: each way of correcting the frame (none; the box frame or not, times no view
     prior, the nearest view, the views and the template's fit at each of
-    :data:`TEMPLATE_WEIGHTS`, or a turn classifier of each of :data:`CLASSIFIERS`, fitted on the
+    ``config.template_weights``, or a turn classifier of each of ``config.classifiers``, fitted on the
     other folds' candidates) is
-    scored with its best use of the search; the simplest within :data:`FRAME_TIE_DEG` of the
-    best is kept where it beats none by :data:`MIN_FRAME_GAIN_DEG`. Under the chosen way, the
-    search's uses are kept as :data:`MIN_TEMPLATE_IOU_GAIN` and
-    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG` say; the root refinement (the better of turning and
+    scored with its best use of the search; the simplest within ``frame_tie_deg`` of the
+    best is kept where it beats none by ``min_frame_gain_deg``. Under the chosen way, the
+    search's uses are kept as ``min_template_iou_gain`` and ``min_template_rotation_gain_deg``
+    say; the root refinement (the better of turning and
     shifting the root, or shifting it only) where it beats both the network and the search
     alone, each at the search margin and state prior that serve it best
     (:func:`_fit_search_setting`), and each output scored with its labels: those of the template
     posed at its parts, at their margin (:func:`_fit_label_bias`), where they raise the mean
-    part IoU by :data:`MIN_TEMPLATE_IOU_GAIN`, or lose less than that and lower the rotation
-    error (scored under the correspondence the labels give) by
-    :data:`MIN_TEMPLATE_ROTATION_GAIN_DEG`, else the network's.
+    part IoU by ``min_template_iou_gain``, or lose less than that and lower the rotation error
+    (scored under the correspondence the labels give) by ``min_template_rotation_gain_deg``,
+    else the network's.
     """
     S, P = len(observations), cat.num_parts
-    weights = [None] + ([0.0, *TEMPLATE_WEIGHTS] if templates is not None else [0.0])
+    weights = [None] + ([0.0, *config.template_weights] if templates is not None else [0.0])
     # (box frame, template weight or None: no view prior, turn classifier or None, the side
     # directions whose frames it chooses among), simple to elaborate.
     ways = [(False, None, None, 1)]
     if frames:
         ways += [(box, w, None, 1) for box in (False, True) for w in weights][1:]
         if templates is not None:
-            ways += [(box, 0.0, kind, 1) for kind in CLASSIFIERS for box in (False, True)]
-            ways += [(True, 0.0, kind, 2) for kind in CLASSIFIERS]
+            ways += [(box, 0.0, kind, 1) for kind in config.classifiers for box in (False, True)]
+            ways += [(True, 0.0, kind, 2) for kind in config.classifiers]
     sides_of = {box: max(way[3] for way in ways if way[0] == box) for box, *_ in ways}
     # What predict would do under each way, each piece computed once per scan: per box setting
     # the snapped frames, their candidate turns, costs and features, the search per distinct pose.
@@ -328,11 +243,12 @@ def fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt
                     if sum(len(snap.turns) for snap in used) > 1:
                         errors = np.concatenate([rotation_error_deg(snap.R[0] @ snap.turns, R_gt[i, 0])
                                                  for snap in used])
-                        right = int(np.argmin(errors)) if errors.min() < RIGHT_TURN_DEG else -1
+                        right = int(np.argmin(errors)) if errors.min() < config.right_turn_deg else -1
                         candidates[box, sides][i] = np.concatenate([snap.features for snap in used]), right
             snapped[i][box] = found
     folds = np.unique(fold)
-    classifiers = {(box, kind, sides): {k: _turn_classifier(candidates[box, sides], np.flatnonzero(fold != k), kind)
+    classifiers = {(box, kind, sides): {k: _turn_classifier(candidates[box, sides], np.flatnonzero(fold != k), kind,
+                                                            config)
                                         for k in folds}
                    for box, _, kind, sides in ways if kind is not None}
     uses = 1 if templates is None else 4  # the network; the search; with the root refined; shifted
@@ -368,15 +284,15 @@ def fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt
             pose_of[i][w] = key
     iou, rotation = iou.mean(axis=0), rotation.mean(axis=0)
     best = rotation.min(axis=1)
-    # The simplest way (``ways`` runs from simple to elaborate) within FRAME_TIE_DEG of the best.
-    w = int(np.flatnonzero(best <= best.min() + FRAME_TIE_DEG)[0])
-    if best[w] > best[0] - MIN_FRAME_GAIN_DEG:
+    # The simplest way (``ways`` runs from simple to elaborate) within frame_tie_deg of the best.
+    w = int(np.flatnonzero(best <= best.min() + config.frame_tie_deg)[0])
+    if best[w] > best[0] - config.min_frame_gain_deg:
         w = 0
     box, weight, kind, sides = ways[w]
     cal.box_frame = box
     cal.frames_cross_validated = {_way_name(*way): float(v) for way, v in zip(ways, best)}
     if weight is not None:
-        classifier = None if kind is None else _turn_classifier(candidates[box, sides], np.arange(S), kind)
+        classifier = None if kind is None else _turn_classifier(candidates[box, sides], np.arange(S), kind, config)
         cal.view_prior = ViewPrior(R_gt[:, 0].copy(), weight, classifier, sides)
     if templates is None:
         return
@@ -384,10 +300,12 @@ def fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt
     chosen = [searches[i][pose_of[i][w]] for i in range(S)]
     # The search's cost margin, then its state prior at that margin.
     search_bias, chosen, error = _fit_search_setting(cat, observations, R_gt, labels_gt, fold, templates, chosen,
-                                                     float(np.min(rotation[1:])), "search_bias", SEARCH_BIASES)
+                                                     float(np.min(rotation[1:])), "search_bias", config.search_biases,
+                                                     config.min_template_rotation_gain_deg)
     templates = {k: dataclasses.replace(template, search_bias=search_bias) for k, template in templates.items()}
     state_prior, chosen, _ = _fit_search_setting(cat, observations, R_gt, labels_gt, fold, templates, chosen, error,
-                                                 "state_prior", STATE_PRIORS)
+                                                 "state_prior", config.state_priors,
+                                                 config.min_template_rotation_gain_deg)
     taus = [templates[k].search_setup(cat)[1] for k in fold]
     # Each output's parts (the network's; the search's; with the root refined; shifted) and the template's
     # distances to them, with which its labels would be made.
@@ -399,18 +317,18 @@ def fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt
     # the parts are output, may agree with the poses where the network's do not.
     labelled = []
     for out in outputs:
-        bias, labels_iou = _fit_label_bias([sq for _, sq in out], taus, labels_gt, fold, P)
+        bias, labels_iou = _fit_label_bias([sq for _, sq in out], taus, labels_gt, fold, P, config.label_biases)
         template_labels = [part_labels(sq, tau, bias) for (_, sq), tau in zip(out, taus)]
         by_labels = [mean_rotation(options, [R for R, _ in out], labels_gt, R_gt, P)
                      for options in (net_labels, template_labels)]
-        take = bool(labels_iou >= iou[0] + MIN_TEMPLATE_IOU_GAIN or (
-            labels_iou > iou[0] - MIN_TEMPLATE_IOU_GAIN
-            and by_labels[1] <= by_labels[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG))
+        take = bool(labels_iou >= iou[0] + config.min_template_iou_gain or (
+            labels_iou > iou[0] - config.min_template_iou_gain
+            and by_labels[1] <= by_labels[0] - config.min_template_rotation_gain_deg))
         labelled.append((take, bias, labels_iou, by_labels, by_labels[int(take)]))
     rotation = np.array([rot for *_, rot in labelled])
     root = 2 if rotation[2] <= rotation[3] else 3  # the root turned and shifted, or shifted only
-    use_root = bool(rotation[root] <= min(rotation[0], rotation[1]) - MIN_TEMPLATE_ROTATION_GAIN_DEG)
-    use_poses = use_root or bool(rotation[1] <= rotation[0] - MIN_TEMPLATE_ROTATION_GAIN_DEG)
+    use_root = bool(rotation[root] <= min(rotation[0], rotation[1]) - config.min_template_rotation_gain_deg)
+    use_poses = use_root or bool(rotation[1] <= rotation[0] - config.min_template_rotation_gain_deg)
     use_labels, bias, labels_iou, label_rotation, chosen_rotation = labelled[(root if use_root else 1) if use_poses else 0]
     cal.template = dataclasses.replace(
         cal.template, use_labels=use_labels, use_poses=use_poses, use_root=use_root,
@@ -421,15 +339,15 @@ def fit_frames(cal: NetCalibration, cat: Category, observations, labels_gt, R_gt
                          "chosen": [labels_iou if use_labels else float(iou[0]), float(chosen_rotation)]})
 
 
-def best_template(trials: list) -> NetCalibration:
+def best_template(trials: list, gain: float) -> NetCalibration:
     """Of calibrations fitted with templates built in different ways (simple to elaborate), the
     first, or a later one whose cross-validated outputs' mean part IoU (percentage points) less
-    their mean part rotation error (degrees) beats the best before it by
-    :data:`MIN_TEMPLATE_GAIN`; its template records every trial's score."""
+    their mean part rotation error (degrees) beats the best before it by ``gain``
+    (``CalibrationConfig.min_template_gain``); its template records every trial's score."""
     scores = [_template_score(trial) for trial in trials]
     best = 0
     for u in range(1, len(trials)):
-        if scores[u] >= scores[best] + MIN_TEMPLATE_GAIN:
+        if scores[u] >= scores[best] + gain:
             best = u
     chosen = trials[best]
     chosen.template.cross_validated["trials"] = scores
@@ -443,21 +361,21 @@ def _template_score(cal: NetCalibration) -> float:
     return 100.0 * iou - rotation
 
 
-def better_second_mode(incumbent: NetCalibration, with_views: NetCalibration) -> NetCalibration:
+def better_second_mode(incumbent: NetCalibration, with_views: NetCalibration, gain: float) -> NetCalibration:
     """Of two calibrations alike but for their second mode, told by the geometry alone
     (``incumbent``) or by the views too, the second where its :func:`_template_score` beats the
-    first's by :data:`MIN_TEMPLATE_GAIN`; the one kept records both scores."""
+    first's by ``gain``; the one kept records both scores."""
     scores = [_template_score(incumbent), _template_score(with_views)]
-    chosen = with_views if scores[1] >= scores[0] + MIN_TEMPLATE_GAIN else incumbent
+    chosen = with_views if scores[1] >= scores[0] + gain else incumbent
     chosen.template.cross_validated["trials"] = incumbent.template.cross_validated["trials"]
     chosen.template.cross_validated["second_mode_trials"] = scores
     return chosen
 
 
 def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_gt: np.ndarray, fold: np.ndarray,
-                     seed: int) -> list:
+                     seed: int, config: CalibrationConfig) -> list:
     """Each training scan's :func:`assembled_parts` under ``cal``, its template (where it has one)
-    built the same way but without the scan's fold: the template holds the GT parts of the very
+    built the same way (with ``config``'s sizes) but without the scan's fold: the template holds the GT parts of the very
     instances it is searched on, where they fit better than on an instance it never saw."""
     if cal.template is None:
         return [assembled_parts(cal, cat, o) for o in observations]
@@ -466,7 +384,7 @@ def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_g
     points, joints = template_points(cat, scans, R_gt, scales), joints_in(cat, canonical_joints(cat, scans), scales)
     assembled = [None] * len(observations)
     for k in np.unique(fold):
-        built = template_of(cat, points, joints, np.flatnonzero(fold != k), seed, units, share)
+        built = template_of(cat, points, joints, np.flatnonzero(fold != k), seed, units, share, config)
         held_out = dataclasses.replace(cal, template=dataclasses.replace(
             cal.template, parts=built.parts, axes=built.axes, pivots=built.pivots, states=built.states, _setup=None))
         for i in np.flatnonzero(fold == k):
@@ -474,57 +392,60 @@ def _held_out_parts(cal: NetCalibration, cat: Category, observations, scans, R_g
     return assembled
 
 
-def _fit_search_step(step: str, cal: NetCalibration, cat: Category, observations, scans, labels_gt,
-                     R_gt: np.ndarray, fold: np.ndarray, seed: int) -> tuple[bool, list | None]:
-    """(whether predict takes the search's step ``step`` of :data:`SEARCH_STEPS`, the others as
+def _fit_search_step(step: str, gain: float, cal: NetCalibration, cat: Category, observations, scans, labels_gt,
+                     R_gt: np.ndarray, fold: np.ndarray, seed: int, config: CalibrationConfig = CalibrationConfig()
+                     ) -> tuple[bool, list | None]:
+    """(whether predict takes the search's step ``step`` (``CalibrationConfig.search_steps``), the others as
     ``cal`` has them; the training scans' mean part rotation error without and with it, degrees,
     or None where predict takes no search's poses): each scan searched with a template built
     without its fold (:func:`_held_out_parts`) and scored as the evaluation scores it
-    (:func:`scored`); kept where the error drops by the step's gain."""
+    (:func:`scored`); kept where the error drops by ``gain``."""
     if cal.template is None or not cal.template.use_poses:
         return False, None
     figures = []
     for used in (False, True):
         assembled = _held_out_parts(dataclasses.replace(cal, **{step: used}), cat, observations, scans, R_gt,
-                                    fold, seed)
+                                    fold, seed, config)
         figures.append(round(mean_rotation([posed[4] for posed in assembled], [posed[1] for posed in assembled],
                                             labels_gt, R_gt, cat.num_parts), 4))
-    return figures[1] <= figures[0] - SEARCH_STEPS[step], figures
+    return figures[1] <= figures[0] - gain, figures
 
 
 def fit_search_steps(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
-                      fold: np.ndarray, seed: int) -> NetCalibration:
-    """``cal`` with each of :data:`SEARCH_STEPS` fitted in turn (:func:`_fit_search_step`), each
+                      fold: np.ndarray, seed: int, config: CalibrationConfig = CalibrationConfig()) -> NetCalibration:
+    """``cal`` with each of ``config.search_steps`` fitted in turn (:func:`_fit_search_step`), each
     with the ones before it as fitted and the ones after it off (as a first fit has them, so that
     fitting again makes the same choices): its flag and its cross-validated figures."""
-    cal = dataclasses.replace(cal, **{step: False for step in SEARCH_STEPS})
-    for step in SEARCH_STEPS:
-        used, figures = _fit_search_step(step, cal, cat, observations, scans, labels_gt, R_gt, fold, seed)
+    cal = dataclasses.replace(cal, **{step: False for step in config.search_steps})
+    for step, gain in config.search_steps.items():
+        used, figures = _fit_search_step(step, gain, cal, cat, observations, scans, labels_gt, R_gt, fold, seed,
+                                         config)
         cal = dataclasses.replace(cal, **{step: used, f"{step}_cross_validated": figures})
     return cal
 
 
 def fit_state_correction(cal: NetCalibration, cat: Category, observations, scans, labels_gt, R_gt: np.ndarray,
-                          fold: np.ndarray, seed: int) -> StateCorrection | None:
+                          fold: np.ndarray, seed: int, config: CalibrationConfig = CalibrationConfig()
+                          ) -> StateCorrection | None:
     """The state correction (:mod:`opalign.inference.state_lines`) of what predict outputs on the training
     scans, each searched with a template built without its fold (:func:`_held_out_parts`); each
     joint's line used where, each fold corrected by the lines of the other folds, their mean part
-    rotation error drops by :data:`MIN_STATE_CORRECTION_GAIN_DEG` (a prismatic joint's: their
-    translation error, by :data:`MIN_STATE_CORRECTION_GAIN_M`), each scored as the evaluation
+    rotation error drops by ``config.min_state_correction_gain_deg`` (a prismatic joint's: their
+    translation error, by ``config.min_state_correction_gain_m``), each scored as the evaluation
     scores it (:func:`scored`'s part correspondence); None for a category without joints. The GT
     states are signed like the predicted directions (a door hinged on the other side opens the
     other way)."""
     P, J = cat.num_parts, cat.num_joints
     if J == 0:
         return None
-    assembled = _held_out_parts(cal, cat, observations, scans, R_gt, fold, seed)
+    assembled = _held_out_parts(cal, cat, observations, scans, R_gt, fold, seed, config)
     joints = [assembled_joints(posed, cat, o) for posed, o in zip(assembled, observations)]
     predicted = np.array([[joint.state for joint in found] for found in joints])
     signs = np.array([[1.0 if joint.direction @ np.asarray(d) >= 0 else -1.0
                        for joint, d in zip(found, scan.gt.joint_directions)] for found, scan in zip(joints, scans)])
     target = signs * np.array([np.asarray(scan.gt.joint_states, dtype=np.float64) for scan in scans])
     t_gt = [np.asarray(scan.gt.part_translations, dtype=np.float64) for scan in scans]
-    lines = {k: fit_lines(predicted[fold != k], target[fold != k]) for k in np.unique(fold)}
+    lines = {k: fit_lines(predicted[fold != k], target[fold != k], config.state_trim) for k in np.unique(fold)}
     # Each scan's part correspondence, as the evaluation scores it: its labels do not move.
     perms = [list(matched_part_ious(posed[4], gt, P)[0]) for posed, gt in zip(assembled, labels_gt)]
 
@@ -543,24 +464,9 @@ def fit_state_correction(cal: NetCalibration, cat: Category, observations, scans
     before = errors(None)
     figures, use = [], np.zeros(J, dtype=bool)
     for k, spec in enumerate(cat.joints):
-        measure, gain = (1, MIN_STATE_CORRECTION_GAIN_M) if spec.type == PRISMATIC else (0, MIN_STATE_CORRECTION_GAIN_DEG)
+        measure, gain = ((1, config.min_state_correction_gain_m) if spec.type == PRISMATIC
+                         else (0, config.min_state_correction_gain_deg))
         after = errors(k)[measure]
         use[k] = after <= before[measure] - gain
         figures.append([round(float(before[measure]), 4), round(float(after), 4)])
-    return StateCorrection(*fit_lines(predicted, target), use, figures)
-
-
-def fit_last_steps(net, calibration: NetCalibration, scans: Sequence, category: str, num_points: int,
-                   seed: int = 0) -> NetCalibration:
-    """``calibration`` (of ``net``, by :func:`calibrate_net` on these ``scans`` with this sampling)
-    with its last steps fitted again, the rest kept: whether to search again from the root's
-    faces, then from its shifts, then with the template stretched (where it has a template), then
-    the state correction; for a model calibrated before them."""
-    cat = get_category(category)
-    observations, labels_gt, R_gt = observed(net, scans, num_points, seed, drop_strays=calibration.drop_strays)
-    fold = instance_folds(scans, seed)[1]
-    if len(np.unique(fold)) < 2:
-        raise BadInputError("the last steps are cross-validated: they need scans of several instances")
-    calibration = fit_search_steps(calibration, cat, observations, scans, labels_gt, R_gt, fold, seed)
-    return dataclasses.replace(calibration, state_correction=fit_state_correction(
-        calibration, cat, observations, scans, labels_gt, R_gt, fold, seed))
+    return StateCorrection(*fit_lines(predicted, target, config.state_trim), use, figures)

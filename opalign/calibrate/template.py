@@ -1,7 +1,7 @@
 """The part template of the articulation search, built from labelled scans' GT parts at rest.
 
 The template pools only the cells that a share of the labelled scans put points of a part in
-(:data:`CELL_SHARES`), in metres or in each scan's normalisation scale
+(``CalibrationConfig.cell_shares``), in metres or in each scan's normalisation scale
 (:data:`opalign.inference.search.UNITS`). A supervised stage: it reads GT part poses and labels.
 """
 
@@ -12,6 +12,7 @@ import numpy as np
 from ..categories import PRISMATIC, Category
 from ..errors import BadInputError
 from ..inference.search import PartTemplate, CELL_FRACTION
+from .config import CalibrationConfig
 
 
 def template_points(cat: Category, scans, R_gt: np.ndarray, scales: np.ndarray) -> list:
@@ -34,36 +35,13 @@ def joints_in(cat: Category, joints: tuple, scales: np.ndarray) -> tuple:
 
 
 def template_of(cat: Category, points: list, joints: tuple, rows: np.ndarray, seed: int, units: str,
-                 cell_share: float) -> PartTemplate:
+                 cell_share: float, config: CalibrationConfig) -> PartTemplate:
     """The part template of the scans ``rows`` (:func:`build_template`): points,
     :func:`template_points`; joints, :func:`canonical_joints` of all the scans, both in
     ``units`` (:class:`PartTemplate`)."""
     axes, pivots, states = joints
     per_part = [[points[i][p] for i in rows] for p in range(cat.num_parts)]
-    return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed, units, cell_share)
-
-
-#: Template points kept per part (a seeded subsample of one point per grid cell).
-TEMPLATE_POINTS = 4096
-
-
-#: Shares tried (by the calibration) of the scans that must put points of a part in a template
-#: cell for the cell to be kept (:func:`build_template`). A depth camera's flying pixels (points
-#: strewn along the rays past a thin part's edges, labelled as the part: on baskets, 1 to 5 % of
-#: a handle's points lie up to 0.5 m off it) and the outskirts of a part that varies between
-#: instances fall in cells few scans share.
-CELL_SHARES = (0.05, 0.1, 0.2, 0.35)
-
-
-
-
-#: Share of the states' range added on each side of the training scans' range.
-STATE_PAD = 0.1
-
-
-#: Two hinge clusters are two hypotheses when each holds this share of the training scans and
-#: their pivots (across the axis) are this far apart, as a fraction of the largest extent.
-MIN_HINGE_SHARE, MIN_HINGE_SEPARATION = 0.1, 0.05
+    return build_template(cat, per_part, axes[rows], pivots[rows], states[rows], seed, units, cell_share, config)
 
 
 def _thin(chunks: list, cell: float, n: int, rng: np.random.Generator, share: float) -> np.ndarray:
@@ -86,12 +64,12 @@ def _thin(chunks: list, cell: float, n: int, rng: np.random.Generator, share: fl
     return kept.astype(np.float32)
 
 
-def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int, one: bool = False
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int, config: CalibrationConfig,
+            one: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(axes (H, 3), pivots (H, 3), hinge (S,) int64: each scan's): one or two hinge hypotheses
     from the scans' canonical axes (S, 3) unit and pivots (S, 3): two where the pivots (across
-    the mean axis) form two clusters of at least MIN_HINGE_SHARE each, MIN_HINGE_SEPARATION *
-    extent apart (a door hinged on the left or on the right). ``one``: the mean hinge only (a
+    the mean axis) form two clusters of at least ``config.min_hinge_share`` each,
+    ``config.min_hinge_separation`` * extent apart (a door hinged on the left or on the right). ``one``: the mean hinge only (a
     prismatic joint's pivot means nothing)."""
     from sklearn.cluster import KMeans
 
@@ -109,21 +87,24 @@ def _hinges(axes: np.ndarray, pivots: np.ndarray, extent: float, seed: int, one:
         a0, c0 = summary(split == 0)
         a1, c1 = summary(split == 1)
         gap = np.linalg.norm(across[split == 0].mean(axis=0) - across[split == 1].mean(axis=0))
-        if share >= MIN_HINGE_SHARE and gap >= MIN_HINGE_SEPARATION * extent:
+        if share >= config.min_hinge_share and gap >= config.min_hinge_separation * extent:
             return np.stack([a0, a1]), np.stack([c0, c1]), split.astype(np.int64)
     return whole[0][None], whole[1][None], np.zeros(len(axes), dtype=np.int64)
 
 
 def build_template(category: Category, part_points: list, axes: np.ndarray, pivots: np.ndarray,
-                   states: np.ndarray, seed: int = 0, units: str = "metres", cell_share: float = 0.0
-                   ) -> PartTemplate:
+                   states: np.ndarray, seed: int = 0, units: str = "metres", cell_share: float = 0.0,
+                   config: CalibrationConfig = CalibrationConfig()) -> PartTemplate:
     """The template of training scans' GT, canonical frame, in ``units`` (:class:`PartTemplate`),
     each part's points those of the cells that at least ``cell_share`` of the scans put points of
-    it in (or as many as its most shared cell, where none reaches that; :data:`CELL_SHARES`).
+    it in (or as many as its most shared cell, where none reaches that; ``CalibrationConfig.cell_shares``:
+    a depth camera's flying pixels and the outskirts of a part that varies between instances fall
+    in cells few scans share).
 
     part_points: P lists of (m, 3) arrays, each scan's points of that part at rest; axes
     (S, J, 3) unit, signed like the nominal axes; pivots (S, J, 3) in the parent's frame; states
-    (S, J) signed like the axes.
+    (S, J) signed like the axes. config: the template's sizes (``template_points``,
+    ``state_pad``, ``min_hinge_*``).
     """
     rng = np.random.default_rng(seed)
     pooled = [np.concatenate(chunks) if chunks else np.zeros((0, 3)) for chunks in part_points]
@@ -131,18 +112,19 @@ def build_template(category: Category, part_points: list, axes: np.ndarray, pivo
         raise BadInputError("a part template needs training points of every part")
     allpts = np.concatenate(pooled)
     extent = float((allpts.max(axis=0) - allpts.min(axis=0)).max())
-    parts = [_thin([c for c in chunks if len(c)], CELL_FRACTION * extent, TEMPLATE_POINTS, rng, cell_share)
+    parts = [_thin([c for c in chunks if len(c)], CELL_FRACTION * extent, config.template_points, rng, cell_share)
              for chunks in part_points]
     hinge_axes, hinge_pivots, ranges = [], [], []
     for k in range(category.num_joints):
-        a, c, hinge = _hinges(axes[:, k], pivots[:, k], extent, seed, one=category.joints[k].type == PRISMATIC)
+        a, c, hinge = _hinges(axes[:, k], pivots[:, k], extent, seed, config,
+                              one=category.joints[k].type == PRISMATIC)
         hinge_axes.append(a)
         hinge_pivots.append(c)
         span = np.zeros((len(a), 2))
         for h in range(len(a)):
             at = states[hinge == h, k]
             lo, hi = float(at.min()), float(at.max())
-            pad = STATE_PAD * max(hi - lo, 1e-6)
+            pad = config.state_pad * max(hi - lo, 1e-6)
             span[h] = lo - pad, hi + pad
         ranges.append(span)
     return PartTemplate(parts, hinge_axes, hinge_pivots, ranges, units=units, cell_share=cell_share)

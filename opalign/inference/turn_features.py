@@ -13,8 +13,8 @@ Under each candidate turn, :func:`turn_features` summarises where the points fal
 canonical frame (a coarse occupancy histogram) and what faces they show along each axis (the
 share of flat points whose normal lies along it, on each side), beside the candidate's view
 distance and its template cost. A classifier (:class:`opalign.inference.frame_modes.ModeClassifier`: a
-logistic regression on the features, or over one hidden layer of :data:`TURN_HIDDEN` rectified
-units, since whether a face shows a door depends on where the points fall and which way the
+logistic regression on the features, or over one hidden layer of rectified units
+(``CalibrationConfig.turn_hidden``), since whether a face shows a door depends on where the points fall and which way the
 face looks together; the calibration keeps the one that cross-validates better) fitted on the
 calibration scans' candidates (training GT, read only by the calibration) scores
 each candidate as the right turn or not, and the best scoring one is taken
@@ -33,19 +33,13 @@ import numpy as np
 from ..errors import ShapeError
 from .face_snap import FLATNESS_MAX, normal_rows
 
-__all__ = ["HISTOGRAM_BINS", "TURN_FEATURES", "TURN_HIDDEN", "TURN_PENALTY", "turn_features"]
+__all__ = ["HISTOGRAM_BINS", "TURN_FEATURES", "turn_features"]
 
 #: Bins along each canonical axis of the occupancy histogram (a 4 x 4 x 4 grid; 3 was within
 #: 2-3 points of it on the probes above, 4 ahead on the drawer).
 HISTOGRAM_BINS = 4
 #: A normal lies along an axis within this angle (its cosine is cos 30 deg).
 FACE_COS = np.cos(np.radians(30.0))
-#: The turn classifier's hidden rectified units and the L2 penalty on its weights. Against the
-#: logistic regression on the same features, cross-validated by instance on the shipped models'
-#: 500 calibration scans each (the template's costs fitted on them all), it picked the right turn
-#: on 484 against 469 oven scans, 441 against 429 safe, 472 against 466 drawer and 493 against
-#: 496 washer scans; 32 or 64 units, or a penalty of 0.01 or 1, moved each by 1-5 scans.
-TURN_HIDDEN, TURN_PENALTY = 16, 0.1
 #: Features per candidate: the histogram; per signed axis, the share of the normals' points on
 #: that side whose normal lies along it, the flat share of those and their mean flatness; then the
 #: view distance and the template cost.

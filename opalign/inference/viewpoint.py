@@ -19,7 +19,8 @@ the object, so an object turned by 90 degrees about its up axis is often as plau
 category's footprint is not square, or its moving part sits on one face, the part template tells
 them apart: the turns within :data:`TURN_WINDOW_DEG` of the nearest are scored by their distance
 plus ``template_weight`` times the template's fit cost (:meth:`ViewPrior.turn`); the
-calibration picks the weight per category (0: the views alone) from :data:`TEMPLATE_WEIGHTS`.
+calibration picks the weight per category (0: the views alone) from
+``CalibrationConfig.template_weights``.
 Or a turn classifier (:mod:`opalign.inference.turn_features`), which also reads what faces the points show
 under each turn, chooses among them, and where the calibration says so among the turns of the
 box frames of both the densest and the next densest side direction
@@ -42,7 +43,7 @@ from .face_snap import TURNS
 from .frame_modes import ModeClassifier
 from .turn_features import TURN_FEATURES
 
-__all__ = ["TEMPLATE_WEIGHTS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "block_of", "nearest_view_deg",
+__all__ = ["TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior", "block_of", "nearest_view_deg",
            "views_from_list"]
 
 #: How much closer to the training views (degrees) a turn must bring the frame to replace the
@@ -51,9 +52,6 @@ __all__ = ["TEMPLATE_WEIGHTS", "TURN_MARGIN_DEG", "TURN_WINDOW_DEG", "ViewPrior"
 TURN_MARGIN_DEG = 15.0
 #: The turns scored by the template: those within this many degrees (margin included) of the nearest.
 TURN_WINDOW_DEG = 30.0
-#: The template weights the calibration tries (degrees per unit of the fit cost, which runs from 0,
-#: every point explained, to 1); docs/results.md lists what each shipped model's calibration chose.
-TEMPLATE_WEIGHTS = (200.0, 1000.0, 3000.0)
 
 
 def nearest_view_deg(R: np.ndarray, views: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from .. import __version__
-from ..calibrate import calibrate_stages, check_stages
+from ..calibrate import CalibrationConfig, calibrate_stages, check_stages
 from ..calibrate.records import calibration_records
 from ..data.io import validate_points
 from ..data.scan import Scan
@@ -82,12 +82,14 @@ class OPAlignMethod(Method):
         return method
 
     def recalibrated(self, scans: Sequence[Scan], labelled: int = 20, stages: str = "default",
-                     command: str | None = None) -> "OPAlignMethod":
+                     command: str | None = None, config: CalibrationConfig | None = None) -> "OPAlignMethod":
         """A copy of this fitted method with its calibration fitted again, the one door for GT.
 
         scans: scans of the category; the first ``labelled`` of them that hold GT are read (and
-        nothing of the others). stages: :data:`opalign.calibrate.stages.CALIBRATION_STAGES`.
-        The record keeps how many labelled scans the calibration read and its stages.
+        nothing of the others). stages: :data:`opalign.calibrate.stages.CALIBRATION_STAGES`;
+        config: the calibration's settings (None: the defaults). The record keeps how many
+        labelled scans the calibration read, its stages and the settings that differ from the
+        defaults.
         """
 
         self._check_fitted()
@@ -104,12 +106,14 @@ class OPAlignMethod(Method):
                 break
         if not records:
             raise BadInputError("none of the scans holds ground truth, which the calibration reads")
-        calibration = calibrate_stages(self.net_, records, self.category, self.num_points_, stages, self.seed_)
+        config = config or CalibrationConfig()
+        calibration = calibrate_stages(self.net_, records, self.category, self.num_points_, stages, self.seed_,
+                                       config=config)
         method = copy.copy(self)
         record = {k: v for k, v in self.record_.items() if not k.startswith("calibration_")}
         record.update(calibration_records(calibration))
-        record["calibration"] = {"labelled_scans": len(records), "stages": stages, "opalign_version": __version__,
-                                 **({"command": command} if command else {})}
+        record["calibration"] = {"labelled_scans": len(records), "stages": stages, "config": config.overrides(),
+                                 "opalign_version": __version__, **({"command": command} if command else {})}
         method._set_fitted(self.net_, calibration, record, self.num_points_, self.seed_)
         return method
 

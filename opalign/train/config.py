@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from ..calibrate import CALIBRATION_STAGES
+from ..calibrate import CALIBRATION_STAGES, calibration_config
 from ..categories import FROM_ABOVE, UPRIGHT, get_category
 from ..errors import BadInputError, check_fields
 from ..nn import NetConfig
@@ -104,6 +104,8 @@ class TrainConfig:
                      (:data:`opalign.calibrate.stages.CALIBRATION_STAGES`: "paper", "default",
                      or the opt-in "supervised"). A config written before the field was
                      calibrated the supervised way.
+    calibration:     overrides of :class:`opalign.calibrate.CalibrationConfig` fields (plain
+                     JSON values): the calibration's thresholds, gains and grids.
     net / loss:      overrides of :class:`opalign.nn.NetConfig` and
                      :class:`opalign.train.LossConfig` fields (plain JSON values); by default
                      the recipe's (:func:`recipe_net`, :data:`RECIPE_LOSS`); ``{}`` trains with
@@ -127,6 +129,7 @@ class TrainConfig:
     time_limit_s: float | None = 40 * 60.0
     calibration_scans: int = 20
     calibration_stages: str = "default"
+    calibration: dict = field(default_factory=dict)
     net: dict | None = None
     loss: dict = field(default_factory=lambda: dict(RECIPE_LOSS))
 
@@ -162,10 +165,11 @@ class TrainConfig:
                                 f"got {self.calibration_stages!r}")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise BadInputError(f"training config: time_limit_s must be > 0 or None, got {self.time_limit_s}")
-        # Unknown loss or network fields fail here, before minutes of data generation.
-        if not (isinstance(self.loss, dict) and isinstance(self.net, dict)):
-            raise BadInputError("training config: loss and net must be JSON objects of field overrides")
+        # Unknown loss, network or calibration fields fail here, before minutes of data generation.
+        if not (isinstance(self.loss, dict) and isinstance(self.net, dict) and isinstance(self.calibration, dict)):
+            raise BadInputError("training config: loss, net and calibration must be JSON objects of field overrides")
         LossConfig.from_dict(self.loss)
+        calibration_config(self.calibration, "training config: calibration")
         NetConfig.for_category(self.category, **self.net)
 
     def lr_at(self, step: int) -> float:
@@ -177,9 +181,9 @@ class TrainConfig:
         return dataclasses.replace(self, **changes)
 
     def merged(self, **changes) -> "TrainConfig":
-        """:meth:`replace`, except that ``loss`` and ``net`` mappings join this config's own
-        (the recipe's, by default) instead of replacing them."""
-        for key in ("loss", "net"):
+        """:meth:`replace`, except that ``loss``, ``net`` and ``calibration`` mappings join this
+        config's own (the recipe's, by default) instead of replacing them."""
+        for key in ("loss", "net", "calibration"):
             if isinstance(changes.get(key), dict):
                 changes[key] = {**getattr(self, key), **changes[key]}
         return self.replace(**changes)
@@ -197,7 +201,8 @@ class TrainConfig:
     def same_curve_as(self, other: "TrainConfig") -> list[str]:
         """Names of the fields that differ and change the loss curve (all but the run's length,
         checkpointing and time budget): what a resumed run must share with its checkpoint."""
-        free = {"iterations", "checkpoint_every", "time_limit_s", "calibration_scans", "calibration_stages"}
+        free = {"iterations", "checkpoint_every", "time_limit_s", "calibration_scans", "calibration_stages",
+                "calibration"}
         mine, theirs = self.to_dict(), other.to_dict()
         return sorted(k for k in mine if k not in free and mine[k] != theirs[k])
 

@@ -53,7 +53,7 @@ from .data import (
 )
 from .agreement import frame_agreement
 from .losses import LossConfig, total_loss
-from ..calibrate import calibrate_stages
+from ..calibrate import calibrate_stages, calibration_config
 from ..calibrate.records import calibration_records
 from ..checkpoint import load_checkpoint, save_checkpoint
 from ..inference.model_file import Model, save_model
@@ -320,7 +320,8 @@ def train_on_set(config: TrainConfig, data: TrainingSet, checkpoint: str | None 
         # template's builds that would run past it.
         deadline = None if config.time_limit_s is None else start + config.time_limit_s - _CALIBRATION_S_FIXED
         calibration = calibrate_stages(net, data.calibration, config.category, config.num_points,
-                                       config.calibration_stages, PREDICT_SEED, on_scan=tick, deadline=deadline)
+                                       config.calibration_stages, PREDICT_SEED, on_scan=tick, deadline=deadline,
+                                       config=calibration_config(config.calibration))
         calibrate_s = time.monotonic() - t0
     # The other ranks wait for rank 0's calibration only when they leave the group (:func:`train`):
     # reading at most ``calibration_scans`` labelled scans (20 by default) it ends well within the
@@ -384,7 +385,8 @@ def run_record(result: TrainResult, extra: dict | None = None) -> dict:
             None if result.calibration is None
             else [float(v) if v == v else None for v in result.calibration.direction_error_deg]),
         "calibration": None if result.calibration is None else {
-            "labelled_scans": result.calibration.labelled_scans, "stages": result.config.calibration_stages},
+            "labelled_scans": result.calibration.labelled_scans, "stages": result.config.calibration_stages,
+            "config": calibration_config(result.config.calibration).overrides()},
         "frame_agreement": _final_agreement(result.history),
         **calibration_records(result.calibration),
     }

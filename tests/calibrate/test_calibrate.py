@@ -23,13 +23,13 @@ from opalign.inference.model_file import migrate
 from opalign.inference.calibration import FROM_PARTS, NetCalibration
 from opalign.inference.calibration import mode_features, num_mode_features
 from opalign.calibrate.supervised import fit_frames
-from opalign.calibrate.supervised import (LABEL_BIASES, MIN_ROOT_FACES_GAIN_DEG, MIN_ROOT_SHIFTS_GAIN_DEG, MIN_STRETCHES_GAIN_DEG, SEARCH_BIASES, STATE_PRIORS, _fit_label_bias, _turn_classifier)
+from opalign.calibrate.config import CalibrationConfig
+from opalign.calibrate.supervised import _fit_label_bias, _turn_classifier
 from opalign.inference.stages import assemble
 from opalign.calibrate import calibrate_net
 from opalign.inference.observe import observe
 from opalign.calibrate.modes import fit_classifier, grouped_folds
 from opalign.inference.state_lines import StateCorrection
-from opalign.calibrate.template import CELL_SHARES
 from opalign.inference.viewpoint import nearest_view_deg
 from opalign.inference.turn_features import TURN_FEATURES
 from opalign.train.config import TrainConfig
@@ -74,6 +74,9 @@ class StandIn:
 
     def predict(self, points_norm, cues=None):
         return self.answers[np.asarray(points_norm, dtype=np.float32).tobytes()]
+
+    def predict_batch(self, points_norm, cues=None):
+        return [self.predict(cloud) for cloud in points_norm]
 
 
 def _unit(v):
@@ -347,8 +350,9 @@ def test_the_search_takes_over_where_the_part_level_sees_no_lid(laptop_train_30,
     assert cal.template is not None and cal.template.use_labels and cal.template.use_poses
     iou, rotation = cal.template.cross_validated["iou"], cal.template.cross_validated["rotation_deg"]
     assert iou[1] > iou[0] + 0.2 and rotation[1] < rotation[0] - 10
-    assert cal.template.label_bias in LABEL_BIASES and len(iou) == 5 and len(rotation) == 4
-    assert cal.template.search_bias in SEARCH_BIASES and cal.template.state_prior in STATE_PRIORS
+    settings = CalibrationConfig()
+    assert cal.template.label_bias in settings.label_biases and len(iou) == 5 and len(rotation) == 4
+    assert cal.template.search_bias in settings.search_biases and cal.template.state_prior in settings.state_priors
     assert len(cal.template.cross_validated["labels_rotation_deg"]) == 2
     assert calibrate_net(net, train, "laptop", NUM_POINTS, SEED, template=False).template is None
     back = NetCalibration.from_dict(cal.to_dict(), cat)
@@ -457,10 +461,11 @@ def test_the_label_margin_is_the_one_the_scans_were_labelled_by():
         sqdists.append(sqdist)
         labels_gt.append(np.argmin(scaled, axis=0))
     fold = np.arange(30) % 5
-    bias, held_out = _fit_label_bias(sqdists, taus, labels_gt, fold, 3)
+    biases = CalibrationConfig().label_biases
+    bias, held_out = _fit_label_bias(sqdists, taus, labels_gt, fold, 3, biases)
     assert bias == 0.05 and held_out == pytest.approx(1.0)
     labels_gt[0] = np.argmin(sqdists[0] / taus[0] ** 2, axis=0)  # margin 0 on one scan
-    bias, held_out = _fit_label_bias(sqdists, taus, labels_gt, fold, 3)
+    bias, held_out = _fit_label_bias(sqdists, taus, labels_gt, fold, 3, biases)
     assert bias == 0.05 and 0.95 < held_out < 1.0
 
 
@@ -526,7 +531,7 @@ def test_a_search_setting_is_kept_where_it_lowers_the_rotation_error_by_the_gain
     chosen = [((np.eye(3)[None], np.zeros((1, 3))), None)] * 4
     value, tried, error = calibrate._fit_search_setting(
         get_category("laptop"), [None] * 4, None, None, np.zeros(4, dtype=int), {0: template}, chosen, 10.0,
-        "state_prior", STATE_PRIORS)
+        "state_prior", CalibrationConfig().state_priors, 0.5)
     assert value == kept
     assert error == (10.0 if kept == 0.0 else errors[kept])
     assert tried is chosen if kept == 0.0 else all(found[0].R == kept for _, found in tried)
@@ -544,11 +549,14 @@ def test_the_searchs_steps_are_kept_where_they_lower_the_rotation_error_by_the_g
                                                      ("stretches", bool)])(SimpleNamespace(use_poses=True), False, False,
                                                                            False)
     args = get_category("laptop"), [None], [None], [None], np.eye(3)[None, None], np.zeros(1, dtype=int), 0
-    assert calibrate._fit_search_step(step, cal, *args) == (kept, list(errors))
-    assert MIN_ROOT_FACES_GAIN_DEG == MIN_ROOT_SHIFTS_GAIN_DEG == MIN_STRETCHES_GAIN_DEG == 0.5
+    gain = CalibrationConfig().search_steps[step]
+    assert gain == 0.5
+    assert calibrate._fit_search_step(step, gain, cal, *args) == (kept, list(errors))
+    # A gain of the setting's own moves the line.
+    assert calibrate._fit_search_step(step, 0.3, cal, *args) == (errors[1] <= errors[0] - 0.3, list(errors))
     # Where predict takes no search's poses there is nothing to search again.
-    assert calibrate._fit_search_step(step, SimpleNamespace(template=None), *args) == (False, None)
-    assert calibrate._fit_search_step(step, SimpleNamespace(template=SimpleNamespace(use_poses=False)),
+    assert calibrate._fit_search_step(step, gain, SimpleNamespace(template=None), *args) == (False, None)
+    assert calibrate._fit_search_step(step, gain, SimpleNamespace(template=SimpleNamespace(use_poses=False)),
                                       *args) == (False, None)
 
 
@@ -573,7 +581,31 @@ def test_the_template_builds_stop_where_the_longest_so_far_would_pass_the_deadli
         warnings.simplefilter("always")
         cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False, deadline=deadline)
     assert len(cal.template.cross_validated["trials"]) == builds
-    assert (cal.template.units, cal.template.cell_share) == ("metres", CELL_SHARES[0])
+    assert (cal.template.units, cal.template.cell_share) == ("metres", CalibrationConfig().cell_shares[0])
     cut = [str(w.message) for w in caught if "time budget" in str(w.message)]
     assert cut == ([] if builds == 8 else [f"calibration: the time budget left room for {builds} of the part "
                                            f"template's 8 builds; a longer time limit tries them all"])
+
+
+def test_the_settings_choose_the_template_builds_and_the_default_consensus(laptop_train_30, monkeypatch):
+    from opalign.calibrate import calibrate_stages
+    from opalign.calibrate import stages as calibrate
+
+    # Each build scores alike, so that the first is kept; its cell share is the settings' first.
+    def fit_frames(trial, *args):
+        trial.template.cross_validated = {"chosen": [0.5, 10.0]}
+
+    monkeypatch.setattr(calibrate, "fit_frames", fit_frames)
+    net, train, _, _ = taught_stand_in(laptop_train_30)
+    settings = CalibrationConfig(cell_shares=(0.2, 0.35))
+    cal = calibrate_net(net, train, "laptop", NUM_POINTS, SEED, second_mode=False, config=settings)
+    assert len(cal.template.cross_validated["trials"]) == 4  # two units times two shares
+    assert cal.template.cell_share == 0.2
+    # The default stages keep the settings' consensus rule, whatever the fit.
+    from opalign.inference.calibration import learned_frame
+
+    monkeypatch.setattr(calibrate, "calibrate_net", lambda *args, **kwargs: learned_frame(get_category("laptop")))
+    for rule in ("one", "cost"):
+        chosen = calibrate_stages(net, train[:4], "laptop", NUM_POINTS, "default", SEED,
+                                  config=CalibrationConfig(consensus=rule))
+        assert chosen.consensus == rule and chosen.labelled_scans == 4

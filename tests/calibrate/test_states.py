@@ -14,7 +14,7 @@ from opalign.errors import BadInputError
 from opalign.eval.metrics import rotation_error_deg
 from opalign.prediction import JointEstimate
 from opalign.calibrate import supervised as calibrate
-from opalign.calibrate.supervised import MIN_STATE_CORRECTION_GAIN_DEG
+from opalign.calibrate.config import CalibrationConfig
 from opalign.calibrate.states import fit_lines
 from opalign.inference.state_lines import StateCorrection, moved_parts
 
@@ -29,7 +29,7 @@ def test_the_line_is_the_least_squares_one_of_the_scans_left_after_trimming():
     x = rng.uniform(0.2, 2.0, size=(200, 2))
     y = np.stack([1.2 * x[:, 0] - 0.1, 0.9 * x[:, 1] + 0.05], axis=1) + rng.normal(0, 0.01, size=x.shape)
     y[:12, 0] += 1.5  # frames a turn off: far outside the trim
-    slope, offset = fit_lines(x, y)
+    slope, offset = fit_lines(x, y, 3.0)
     # The outliers would drag a plain fit; the trimmed one is the plain fit of the clean scans.
     assert abs(np.polyfit(x[:, 0], y[:, 0], 1)[1] - (-0.1)) > 0.05
     np.testing.assert_allclose([slope[0], offset[0]], np.polyfit(x[12:, 0], y[12:, 0], 1), atol=0.005)
@@ -38,10 +38,10 @@ def test_the_line_is_the_least_squares_one_of_the_scans_left_after_trimming():
 
 
 def test_states_that_do_not_vary_keep_slope_one_and_take_the_mean_shift():
-    slope, offset = fit_lines(np.full((5, 1), 0.3), np.array([[0.4], [0.5], [0.4], [0.5], [0.45]]))
+    slope, offset = fit_lines(np.full((5, 1), 0.3), np.array([[0.4], [0.5], [0.4], [0.5], [0.45]]), 3.0)
     assert slope[0] == 1.0 and offset[0] == pytest.approx(0.15)
     with pytest.raises(Exception, match="predicted, target"):
-        fit_lines(np.zeros((1, 1)), np.zeros((1, 1)))
+        fit_lines(np.zeros((1, 1)), np.zeros((1, 1)), 3.0)
 
 
 def _random_pose(rng):
@@ -162,7 +162,7 @@ def test_the_calibration_keeps_a_correction_that_undoes_a_shrink_and_none_where_
     assert kept.use.tolist() == [True]
     np.testing.assert_allclose([kept.slope[0], kept.offset[0]], [1.25, -0.25 * 1.3], atol=0.03)
     ((before, after),) = kept.cross_validated
-    assert after < 1.0 < before - MIN_STATE_CORRECTION_GAIN_DEG
+    assert after < 1.0 < before - CalibrationConfig().min_state_correction_gain_deg
     # The held-out figure is what the line does: correcting the scans by it lowers their error.
     fixed = [kept.corrected(cat, posed[1], posed[2], [JointEstimate(0, 1, REVOLUTE, posed[3].pivots[0],
                                                                    posed[3].directions[0], posed[3].states[0])])[0]

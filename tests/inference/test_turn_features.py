@@ -10,7 +10,8 @@ from scipy.spatial.transform import Rotation
 from opalign.errors import ShapeError
 from opalign.inference.face_snap import FLATNESS_MAX, normal_rows, surface_normals
 from opalign.calibrate.modes import fit_hidden_classifier
-from opalign.inference.turn_features import (FACE_COS, HISTOGRAM_BINS, TURN_FEATURES, TURN_HIDDEN, TURN_PENALTY, turn_features)
+from opalign.calibrate.config import CalibrationConfig
+from opalign.inference.turn_features import FACE_COS, HISTOGRAM_BINS, TURN_FEATURES, turn_features
 
 QUARTER = Rotation.from_rotvec([0.0, np.pi / 2, 0.0]).as_matrix()  # about the canonical up (+y)
 
@@ -104,7 +105,8 @@ def test_the_turn_classifier_on_the_features_tells_the_front_from_the_side():
         return np.stack([turn_features(x, normals, flatness, R @ G, t, 10.0, 0.05) for G in (np.eye(3), QUARTER)])
 
     train = [candidates(seed) for seed in range(30)]
-    classifier = fit_hidden_classifier(np.concatenate(train), np.tile([True, False], len(train)), TURN_HIDDEN,
-                                       TURN_PENALTY)
+    calibration = CalibrationConfig()
+    classifier = fit_hidden_classifier(np.concatenate(train), np.tile([True, False], len(train)), calibration.turn_hidden,
+                                       calibration.turn_penalty)
     picked = [int(np.argmax(classifier.probability(candidates(seed)))) for seed in range(100, 140)]
     assert np.mean(np.array(picked) == 0) >= 0.95

@@ -195,7 +195,7 @@ def test_scans_without_ground_truth_train_a_model_of_the_learned_frame(laptop_tr
     result = train_on_set(config, build_training_set(bare, config, "bare"))
     assert result.calibration.learned_frame and result.calibration.labelled_scans == 0
     method = OPAlignMethod.from_training(result)
-    assert method.record["calibration"] == {"labelled_scans": 0, "stages": "default"}
+    assert method.record["calibration"] == {"labelled_scans": 0, "stages": "default", "config": {}}
     scan = laptop_train[0]
     pred = method.predict(scan.points)
     assert [p.name for p in pred.parts] == ["part0", "part1"]
