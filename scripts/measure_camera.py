@@ -31,10 +31,11 @@ sys.path.insert(0, str(ROOT))
 
 import opalign  # noqa: E402,F401  (sets the OpenMP wait policy before torch and numba load)
 from opalign.data import sample_scan  # noqa: E402
+from opalign.data._npz import read_npz_fields  # noqa: E402
 from opalign.data.crop import CropConfig, crop_scan  # noqa: E402
 from opalign.data.generate.dataset import generate_scans  # noqa: E402
 from opalign.data.generate.frames import write_frame  # noqa: E402
-from opalign.data.io import _read_npz_fields, scan_from_arrays  # noqa: E402
+from opalign.data.io import scan_from_arrays  # noqa: E402
 from opalign.data.rgbd import read_frame  # noqa: E402
 from opalign.eval.metrics import rotation_error_deg, score_scan  # noqa: E402
 from opalign.methods.registry import load_model  # noqa: E402
@@ -101,7 +102,7 @@ def main() -> None:
     command = f"scripts/measure_camera.py --num {args.num} --category {args.category} --split {args.split}"
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        shipped = [_read_npz_fields(sample_scan(args.category))] if args.category in ("laptop", "suitcase") else []
+        shipped = [read_npz_fields(sample_scan(args.category))] if args.category in ("laptop", "suitcase") else []
         scans = shipped + list(generate_scans(args.category, args.num, seed=args.seed, split=args.split))
         depth = np.array(depth_rows(method, scans, folder))
         scenes = list(generate_scans(args.category, args.num, seed=args.seed, split=args.split, background=True))

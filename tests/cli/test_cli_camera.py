@@ -11,9 +11,10 @@ import open3d as o3d
 import pytest
 
 from opalign.data import sample_scan
+from opalign.data._npz import read_npz_fields
 from opalign.data.generate.dataset import generate_scans
 from opalign.data.generate.frames import write_frame
-from opalign.data.io import _read_npz_fields, read_scan, write_scan_npz
+from opalign.data.io import read_scan, write_scan_npz
 from opalign.data.rgbd import read_frame
 from opalign.eval.metrics import rotation_error_deg
 
@@ -41,7 +42,7 @@ def test_a_depth_frame_of_the_shipped_scan_predicts_as_the_scan(cli, tmp_path):
     Predict reads seeded samples with the stray filter, so that points moved by a rounding of
     the depth move the prediction by about a degree (docs/camera.md): the tests hold the exact
     equality, and a bound of a few degrees."""
-    fields = _read_npz_fields(sample_scan("laptop"))
+    fields = read_npz_fields(sample_scan("laptop"))
     fine = write_frame(fields, tmp_path / "fine", depth_scale=10000.0)
     scan_points = read_scan(sample_scan("laptop")).points
     frame_points = read_frame(fine["depth"], fine["intrinsics"], fine["mask"], depth_scale=10000.0).points

@@ -18,6 +18,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
+from opalign.data import _checks
 from opalign.data import io as scan_io
 from opalign.data.io import (
     MAX_POINTS,
@@ -721,7 +722,7 @@ def test_validate_points_chunks_agree_with_one_pass(monkeypatch, tmp_path):
         tmp_path / "p.npy", mode="w+", dtype=np.float32, shape=points.shape
     )
     memmap[:] = points
-    monkeypatch.setattr(scan_io, "_CHUNK", 7)
+    monkeypatch.setattr(_checks, "_CHUNK", 7)
     for cloud in (points, memmap):
         with pytest.raises(BadInputError, match="5 of 1000 points have NaN"):
             validate_points(cloud, 3, "p")
