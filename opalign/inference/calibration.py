@@ -29,7 +29,7 @@ from .viewpoint import ViewPrior, nearest_view_deg, views_from_list
 #: ``joint_source`` value of a joint whose axis is carried by the calibrated parent part.
 FROM_PARTS = -1
 #: The articulation search's restarts, by their :class:`NetCalibration` flag: from the root's
-#: faces, from its shifts, with the template stretched (:mod:`opalign.inference.search`).
+#: faces, from its shifts, with the template stretched (:mod:`opalign.inference.restarts`).
 SEARCH_RESTARTS = ("root_faces", "root_shifts", "stretches")
 
 
@@ -145,14 +145,14 @@ class NetCalibration:
     state_correction: the line per joint that predict takes its states through
         (:mod:`opalign.inference.state_lines`), or None (not kept, or a model calibrated before it).
     root_faces: whether predict snaps the root onto the faces of the points the search gave
-        it and searches again from there (:func:`opalign.inference.search.search_from_faces`;
+        it and searches again from there (:func:`opalign.inference.restarts.search_from_faces`;
         False for a model calibrated before it); root_faces_cross_validated: the
         cross-validated mean part rotation error (degrees) without it and with it, or None (not
         tried).
     root_shifts, root_shifts_cross_validated: the same for searching again from the root
-        shifted across its horizontal axes (:func:`opalign.inference.search.search_from_shifts`).
+        shifted across its horizontal axes (:func:`opalign.inference.restarts.search_from_shifts`).
     stretches, stretches_cross_validated: the same for searching again with the template
-        stretched (:func:`opalign.inference.search.search_from_stretches`), before the root's
+        stretched (:func:`opalign.inference.restarts.search_from_stretches`), before the root's
         faces and shifts, which then search with the stretched template where it fits better.
     drop_strays: whether the network's sample leaves stray returns out
         (:func:`opalign.data.strays.sample_without_strays`), at predict and in any fit of this

@@ -18,7 +18,8 @@ from .calibration import FROM_PARTS, NetCalibration
 from .face_snap import face_frames
 from .observe import Observation
 from .offsets import calibrated_parts
-from .search import PartTemplate, fit_articulation, part_labels, posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches
+from .restarts import search_from_faces, search_from_shifts, search_from_stretches
+from .search import PartTemplate, fit_articulation, part_labels, posed_sqdist
 from .turn_features import turn_features
 
 

@@ -1,4 +1,4 @@
-"""The part template and the articulation search on objects whose states and hinges are known.
+"""The part template, the articulation search and its restarts on objects whose states and hinges are known.
 
 Synthetic parts (a washer's body and door hinged on either side, a cabinet and its drawer, a
 basket's body and two handles) are posed by a root pose and joint states; the search, given the
@@ -18,7 +18,8 @@ from opalign.categories import get_category
 from opalign.errors import BadInputError
 from opalign.inference.model_file import migrate
 from opalign.inference.face_snap import normal_rows, surface_normals
-from opalign.inference.search import (COARSE_STATES, MIN_FACE_NORMALS, SHIFT_FRACTION, STRETCHES_HORIZONTAL, STRETCHES_VERTICAL, PartTemplate, fit_articulation, part_labels, posed_sqdist, search_from_faces, search_from_shifts, search_from_stretches)
+from opalign.inference.restarts import (MIN_FACE_NORMALS, SHIFT_FRACTION, STRETCHES_HORIZONTAL, STRETCHES_VERTICAL, search_from_faces, search_from_shifts, search_from_stretches)
+from opalign.inference.search import COARSE_STATES, PartTemplate, fit_articulation, part_labels, posed_sqdist
 from opalign.calibrate.template import build_template
 
 
