@@ -1,4 +1,5 @@
-"""What every command shares: error handling, atomic output files, progress bars."""
+"""What the commands share: error handling, progress bars, and the --method help and --consensus
+option of predict and evaluate."""
 
 from __future__ import annotations
 
@@ -57,3 +58,24 @@ def progress(iterable, total: int | None = None, desc: str = "", unit: str = "it
 
     disable = not (sys.stderr.isatty() or os.environ.get("OPALIGN_PROGRESS"))
     return tqdm(iterable, total=total, desc=desc, unit=unit, disable=disable, file=sys.stderr)
+
+
+METHOD_HELP = "Method to use (registered plugins: see `opalign models`)."
+CONSENSUS_HELP = ("opalign only: which of three samples' predictions of a full scan to keep: one (a single sample, "
+                  "the fastest), medoid or cost [default: the model's own rule].")
+
+
+def consensus_option(func):
+    return click.option("--consensus", type=click.Choice(["one", "medoid", "cost"]), help=CONSENSUS_HELP)(func)
+
+
+def set_consensus(estimator, consensus: str | None, method: str) -> None:
+    """The opalign method's consensus rule set to ``consensus`` where given; BadInputError for a
+    method without one."""
+    from opalign.errors import BadInputError
+
+    if consensus is None:
+        return
+    if not hasattr(type(estimator), "consensus"):
+        raise BadInputError(f"--consensus is the opalign method's; the {method} method reads no samples to choose among")
+    estimator.consensus = consensus

@@ -118,7 +118,7 @@ def test_crop_cluster_and_box_and_the_table(cli, tmp_path, scenes):
 
 def test_the_clis_crop_clusters_are_the_librarys():
     from opalign.data.crop import CLUSTER_RULES
-    from opalign_cli.main import CROP_CLUSTERS
+    from opalign_cli.predict import CROP_CLUSTERS
 
     assert CROP_CLUSTERS == CLUSTER_RULES
 

@@ -9,7 +9,8 @@ from opalign.inference.consensus import CONSENSUS_RULES
 
 
 def test_the_options_choices_are_the_known_rules():
-    from cli.main import evaluate, predict
+    from cli.evaluate import evaluate
+    from cli.predict import predict
 
     for command in (predict, evaluate):
         option = next(p for p in command.params if p.name == "consensus")
