@@ -9,8 +9,8 @@ import click
 from .common import handle_errors
 
 
-def _config_fields(text: str) -> dict:
-    """The TrainConfig fields of ``--config``: a JSON object given inline or as a file's path."""
+def _json_object(text: str) -> dict:
+    """The JSON object of a ``--config`` option, given inline or as a file's path."""
     import json
     from pathlib import Path
 
@@ -24,9 +24,20 @@ def _config_fields(text: str) -> dict:
         raise BadInputError(f"--config: {what} ({err})", source) from None
     if not isinstance(fields, dict):
         raise BadInputError(f"--config: expected a JSON object, got {type(fields).__name__}", source)
+    return fields
+
+
+def _config_fields(text: str) -> dict:
+    """The TrainConfig fields of ``--config``: a JSON object given inline or as a file's path."""
+    from pathlib import Path
+
+    from opalign.errors import BadInputError
+
+    fields = _json_object(text)
     for key in ("category", "seed"):
         if key in fields:
-            raise BadInputError(f"--config: give {key} with --{key}, not in the config", source)
+            raise BadInputError(f"--config: give {key} with --{key}, not in the config",
+                                text if Path(text).is_file() else None)
     return fields
 
 
@@ -52,8 +63,8 @@ def _config_fields(text: str) -> dict:
 @click.option("--threads", type=int, help="Torch CPU threads per process (default: torch's).")
 @click.option("--config", "config_json", metavar="JSON|FILE",
               help="Training config fields as a JSON object, inline or in a file, e.g. "
-                   "'{\"loss\": {\"off\": [\"regJ\"]}, \"lr\": 1e-4}'; its loss and net fields are "
-                   "merged into the default recipe's; the options above win over it.")
+                   "'{\"loss\": {\"off\": [\"regJ\"]}, \"lr\": 1e-4}'; its loss, net and calibration "
+                   "fields are merged into the default recipe's; the options above win over it.")
 @handle_errors
 def train(category, category_file, data, iterations, batch, seed, device, out, resume, checkpoint_every, time_limit,
           labelled, stages, workers, threads, config_json):
@@ -144,9 +155,12 @@ def train(category, category_file, data, iterations, batch, seed, device, out, r
 @click.option("--stages", type=click.Choice(["paper", "default", "supervised"]), default="default",
               show_default=True, help="paper: the OP-Align paper's calibration alone; default: what ships; "
                                       "supervised: every stage fitted on the labelled scans' GT (opt-in).")
+@click.option("--config", "config_json", metavar="JSON|FILE",
+              help="Calibration settings to change, as a JSON object, inline or in a file, e.g. "
+                   "'{\"consensus\": \"one\"}' (docs/settings.md lists them).")
 @click.option("--out", required=True, type=click.Path(), help="The calibrated model file to write.")
 @handle_errors
-def calibrate(model, data, labelled, stages, out):
+def calibrate(model, data, labelled, stages, config_json, out):
     """Fit a trained opalign model's calibration from a few labelled scans: the only step that reads GT.
 
     The calibration maps the network's own learned frame and part labels to the category's
@@ -154,11 +168,13 @@ def calibrate(model, data, labelled, stages, out):
     """
     import os
 
+    from opalign.calibrate import calibration_config
     from opalign.errors import BadInputError
     from opalign.data.io import list_scans
     from opalign.data.io import read_scan
     from opalign.methods.registry import load_model
 
+    settings = calibration_config(_json_object(config_json) if config_json is not None else {}, "--config")
     if not os.path.isdir(data):
         raise BadInputError("no such folder of scans", data)
     if labelled < 1:
@@ -176,7 +192,7 @@ def calibrate(model, data, labelled, stages, out):
         if len(scans) == labelled:
             break
     command = "opalign calibrate " + " ".join(sys.argv[2:])
-    calibrated = method.recalibrated(scans, labelled, stages, command=command)
+    calibrated = method.recalibrated(scans, labelled, stages, command=command, config=settings)
     calibrated.save(out)
     click.echo(f"wrote {out}: calibrated ({stages}) on {calibrated.record['calibration']['labelled_scans']} "
                f"labelled scans", err=True)

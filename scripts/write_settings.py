@@ -108,10 +108,10 @@ Every setting a run depends on is a field of one record, saved with the model:
 
 | record | what it sets | how to change it |
 |---|---|---|
-| `opalign.train.config.TrainConfig` | a training run: data, steps, batch, learning rate, labelled scans | `opalign train --config run.json` (JSON or TOML) |
+| `opalign.train.config.TrainConfig` | a training run: data, steps, batch, learning rate, labelled scans | `opalign train --config run.json` (a JSON object, inline or in a file) |
 | its `net` key | the network's shape (`opalign.nn.NetConfig`) | the same file |
 | its `loss` key | the loss weights (`opalign.train.losses.LossConfig`) | the same file |
-| its `calibration` key | the calibration (`opalign.calibrate.CalibrationConfig`) | the same file, or `opalign calibrate --config cal.json` |
+| its `calibration` key | the calibration (`opalign.calibrate.CalibrationConfig`) | the same file; or `opalign calibrate --config cal.json`, whose object holds these fields |
 
 A file names only the fields it changes. An unknown field or a bad value gets one line and exit status 2.
 A model's record keeps its training config and the calibration settings that differ from the defaults (`opalign info`).

@@ -1,7 +1,7 @@
 """The calibration's settings: every threshold, gain and grid a calibration chooses by, in one record.
 
 ``opalign calibrate --config F`` and ``opalign train --config F`` (its ``calibration`` key) read
-overrides of these fields from JSON or TOML; the model's record keeps the overrides. Each
+overrides of these fields from a JSON object; the model's record keeps the overrides. Each
 field's metadata says how its value was chosen (``chosen``): the default stages' values on the
 validation split, the supervised stages' in release 0.1, several of them on test scans. The
 supervised ones shape ``--stages supervised`` only.

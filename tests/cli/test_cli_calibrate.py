@@ -57,11 +57,16 @@ def test_calibrate_reads_at_most_n_labelled_scans(cli, unlabelled_model, laptop_
     from opalign.methods.opalign import OPAlignMethod
 
     out = tmp_path / "calibrated.pt"
+    settings = tmp_path / "cal.json"
+    settings.write_text('{"consensus": "one", "min_frame_gain_deg": 2.0}')
     proc = cli("calibrate", "--model", unlabelled_model, "--data", laptop_test_dir, "--labelled", "2",
-               "--stages", "paper", "--out", out)
+               "--stages", "default", "--config", settings, "--out", out)
     assert proc.returncode == 0, proc.stderr
     method = OPAlignMethod.load(str(out))
-    assert method.record["calibration"]["labelled_scans"] == 2 and method.record["calibration"]["stages"] == "paper"
+    assert method.record["calibration"]["labelled_scans"] == 2 and method.record["calibration"]["stages"] == "default"
+    # The settings' consensus rule is the one predict keeps; the record keeps what was changed.
+    assert method.consensus == "one"
+    assert method.record["calibration"]["config"] == {"consensus": "one", "min_frame_gain_deg": 2.0}
     assert method.calibration_.labelled_scans == 2 and not method.calibration_.learned_frame
     assert "opalign calibrate" in method.record["calibration"]["command"]
     pred_out = tmp_path / "pred.json"
@@ -81,6 +86,14 @@ def test_calibrate_bad_input(cli, unlabelled_model, plain_dir, laptop_test_dir, 
     assert "--labelled" in line
     line = one_error_line(cli("calibrate", "--model", "oven", "--data", laptop_test_dir, "--out", out))
     assert "laptop" in line and "oven" in line
+    line = one_error_line(cli("calibrate", "--model", unlabelled_model, "--data", laptop_test_dir,
+                              "--config", '{"label_bias": [0.1]}', "--out", out))
+    assert "--config: unknown fields ['label_bias']" in line
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    line = one_error_line(cli("calibrate", "--model", unlabelled_model, "--data", laptop_test_dir,
+                              "--config", bad, "--out", out))
+    assert str(bad) in line and "not valid JSON" in line
     assert not out.exists()
 
 
