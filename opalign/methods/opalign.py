@@ -96,12 +96,12 @@ class OPAlignMethod(Method):
         check_stages(stages)
         if not isinstance(labelled, int) or isinstance(labelled, bool) or labelled < 1:
             raise BadInputError(f"the calibration needs --labelled >= 1, got {labelled!r}")
-        config = TrainConfig(self.category, calibration_scans=len(scans) or 1)
+        reduction = TrainConfig(self.category, calibration_scans=len(scans) or 1)
         records = []
         for index, scan in enumerate(scans):
             if scan.gt is None:
                 continue
-            records.append(reduce_scan(scan, index, config).record)
+            records.append(reduce_scan(scan, index, reduction).record)
             if len(records) == labelled:
                 break
         if not records:
