@@ -2,12 +2,12 @@
 
 Throughput is measured with the model loaded (what a robot loop sees), file reading excluded:
 the same clouds of generated test scans go to each method in turn, first 1024-point samples of
-them, then the full scans (every object point, tens of thousands), in one process (the latency of one
-prediction after another) and, by default, in 2 processes at once, one per core of the design's
-budget (what a machine predicting for two cameras, or a folder of scans split in two, gets from
-them). Peak memory is that of a whole ``opalign predict`` process on the shipped sample scan
-(the resident set at its peak, interpreter and libraries included), read from the child's
-resource usage.
+them, then the full scans (every object point, tens of thousands). They go in one process (the
+latency of one prediction after another) and, by default, in 2 processes at once, one per core
+of the design's budget (what a machine predicting for two cameras, or a folder of scans split
+in two, gets from them), each process with its share of the cores' threads. Peak memory is
+that of a whole ``opalign predict`` process on the shipped sample scan (the resident set at its
+peak, interpreter and libraries included), read from the child's resource usage.
 
 Each method's shipped model of the category is used.
 """
@@ -123,11 +123,18 @@ def _timed_predictions(method: str, model: str, clouds: list[np.ndarray], repeat
 
 
 def _worker(method: str, model: str, clouds: list[np.ndarray], repeats: int, barrier, results,
-            consensus: str | None) -> None:
+            consensus: str | None, threads: int) -> None:
     from ..runtime import quiet_runtime
 
     quiet_runtime()  # a spawned interpreter starts with none of the command line's settings
     try:
+        # Each process its share of the cores: as many threads as cores in each would
+        # oversubscribe them.
+        import numba
+        import torch
+
+        torch.set_num_threads(threads)
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
         results.put(_timed_predictions(method, model, clouds, repeats, barrier, consensus))
     except BaseException as error:  # the parent raises it: a worker has no one to tell
         barrier.abort()
@@ -145,7 +152,8 @@ def _throughput(method: str, model: str, clouds: list[np.ndarray], repeats: int,
         # Spawned, not forked: a forked torch or OpenMP runtime may hang in the child.
         ctx = multiprocessing.get_context("spawn")
         barrier, results = ctx.Barrier(processes), ctx.Queue()
-        workers = [ctx.Process(target=_worker, args=(method, model, clouds, repeats, barrier, results, consensus))
+        workers = [ctx.Process(target=_worker, args=(method, model, clouds, repeats, barrier, results, consensus,
+                                                   max(1, len(os.sched_getaffinity(0)) // processes)))
                    for _ in range(processes)]
         for worker in workers:
             worker.start()
