@@ -22,7 +22,8 @@ __all__ = ["CalibrationConfig", "calibration_config"]
 
 _VALIDATION = "validation split (docs/results.md)"
 _RELEASE_01_TEST = "release 0.1, on test scans"
-_RELEASE_01 = "release 0.1, on training scans"
+_RELEASE_01 = "release 0.1 (how, not recorded)"
+_RELEASE_01_TRAIN = "release 0.1, cross-validated on training scans"
 
 
 def _setting(default, chosen: str):
@@ -90,8 +91,8 @@ class CalibrationConfig:
     right_turn_deg: float = _setting(45.0, _RELEASE_01)
     template_weights: tuple[float, ...] = _setting((200.0, 1000.0, 3000.0), _RELEASE_01)
     classifiers: tuple[str, ...] = _setting(("linear", "hidden"), _RELEASE_01)
-    turn_hidden: int = _setting(16, _RELEASE_01)
-    turn_penalty: float = _setting(0.1, _RELEASE_01)
+    turn_hidden: int = _setting(16, _RELEASE_01_TRAIN)
+    turn_penalty: float = _setting(0.1, _RELEASE_01_TRAIN)
     min_template_iou_gain: float = _setting(0.01, _RELEASE_01)
     min_template_rotation_gain_deg: float = _setting(0.5, _RELEASE_01)
     cell_shares: tuple[float, ...] = _setting((0.05, 0.1, 0.2, 0.35), _RELEASE_01)
@@ -105,9 +106,9 @@ class CalibrationConfig:
     search_biases: tuple[float, ...] = _setting((0.0, 0.05, 0.1, 0.2, 0.4), _RELEASE_01_TEST)
     state_priors: tuple[float, ...] = _setting((0.0, 0.003, 0.01, 0.03), _RELEASE_01_TEST)
     min_root_faces_gain_deg: float = _setting(0.5, _RELEASE_01_TEST)
-    min_root_shifts_gain_deg: float = _setting(0.5, _RELEASE_01)
+    min_root_shifts_gain_deg: float = _setting(0.5, _RELEASE_01_TRAIN)
     min_stretches_gain_deg: float = _setting(0.5, _RELEASE_01)
-    min_state_correction_gain_deg: float = _setting(0.25, _RELEASE_01)
+    min_state_correction_gain_deg: float = _setting(0.25, _RELEASE_01_TRAIN)
     min_state_correction_gain_m: float = _setting(0.001, _RELEASE_01)
     state_trim: float = _setting(3.0, _RELEASE_01)
 
