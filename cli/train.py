@@ -156,8 +156,9 @@ def train(category, category_file, data, iterations, batch, seed, device, out, r
               show_default=True, help="paper: the OP-Align paper's calibration alone; default: what ships; "
                                       "supervised: every stage fitted on the labelled scans' GT (opt-in).")
 @click.option("--config", "config_json", metavar="JSON|FILE",
-              help="Calibration settings to change, as a JSON object, inline or in a file, e.g. "
-                   "'{\"consensus\": \"one\"}' (docs/settings.md lists them).")
+              help="Calibration settings to change from the defaults, as a JSON object, inline or in a "
+                   "file, e.g. '{\"consensus\": \"one\"}' (docs/settings.md lists them); without it, "
+                   "the settings the model was calibrated with.")
 @click.option("--out", required=True, type=click.Path(), help="The calibrated model file to write.")
 @handle_errors
 def calibrate(model, data, labelled, stages, config_json, out):
@@ -174,7 +175,7 @@ def calibrate(model, data, labelled, stages, config_json, out):
     from opalign.data.io import read_scan
     from opalign.methods.registry import load_model
 
-    settings = calibration_config(_json_object(config_json) if config_json is not None else {}, "--config")
+    settings = None if config_json is None else calibration_config(_json_object(config_json), "--config")
     if not os.path.isdir(data):
         raise BadInputError("no such folder of scans", data)
     if labelled < 1:

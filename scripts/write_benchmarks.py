@@ -50,9 +50,10 @@ Median of 30 runs; ratio = peer time / opalign time (above 1: opalign is faster)
 
 The shipped suitcase models on 10 generated test scans x 3, model loaded, file reading
 excluded: 1024-point samples of the scans, then the full scans (every object point). One method
-after the other: in one process (one prediction after another, on one core), then
-in 2 processes at once (the 2 cores of the design's budget), each with its own model and every
-cloud (throughput over them all, from the first one's start to the last one's end); "x slowest"
+after the other: in one process (one prediction after another, on the cores' threads), then
+in 2 processes at once (the 2 cores of the design's budget, one thread each), each with its own
+model and every cloud (throughput over them all, from the first one's start to the last one's
+end); "x slowest"
 is against the slowest method on the same clouds at as many processes. Peak memory is that of a whole `opalign
 predict` process on the sample scan.
 

@@ -79,19 +79,25 @@ def predict_constants() -> list[tuple[str, str, object, str]]:
         module = importlib.import_module(name)
         lines = Path(module.__file__).read_text().splitlines()
         for node in ast.parse("\n".join(lines)).body:
-            if not isinstance(node, ast.Assign) or len(node.targets) != 1 or not isinstance(node.targets[0], ast.Name):
+            if not isinstance(node, ast.Assign) or len(node.targets) != 1:
                 continue
-            constant = node.targets[0].id
-            value = getattr(module, constant, None)
-            if constant.startswith("_") or constant in NOT_SETTINGS or not constant.isupper() or not isinstance(value, (int, float, tuple)) or isinstance(value, bool):
-                continue
-            if isinstance(value, tuple) and not all(isinstance(v, (int, float)) for v in value):
+            target = node.targets[0]
+            names = [target] if isinstance(target, ast.Name) else list(getattr(target, "elts", []))
+            if not names or not all(isinstance(n, ast.Name) for n in names):
                 continue
             note, row = [], node.lineno - 2
             while row >= 0 and lines[row].startswith("#:"):
                 note.insert(0, lines[row][2:].strip())
                 row -= 1
-            rows.append((name, constant, value, _first_sentence(" ".join(note))))
+            for constant in (n.id for n in names):
+                value = getattr(module, constant, None)
+                if constant.startswith("_") or constant in NOT_SETTINGS or not constant.isupper():
+                    continue
+                if isinstance(value, bool) or not isinstance(value, (int, float, tuple)):
+                    continue
+                if isinstance(value, tuple) and not all(isinstance(v, (int, float)) for v in value):
+                    continue
+                rows.append((name, constant, value, _first_sentence(" ".join(note))))
     return rows
 
 

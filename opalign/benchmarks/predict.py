@@ -85,11 +85,12 @@ def run_predict_bench(category: str = "suitcase", num_scans: int = 10, sizes: Se
     methods = [method for method, model_category, _ in shipped_models() if model_category == category]
     peaks = {method: _peak_rss_mib(method, category, category) for method in methods}
     # opalign also as its fastest consensus rule, one sample (its model's own reads three).
-    variants = [(method, None) for method in methods] + [("opalign", "one")] * ("opalign" in methods)
     rows = []
     for size in sizes:
         clouds = _clouds(category, num_scans, size, seed)
         points = int(np.median([len(cloud) for cloud in clouds]))
+        # A sample is read once whatever the rule: the variant differs on full scans only.
+        variants = [(method, None) for method in methods] + [("opalign", "one")] * ("opalign" in methods and not size)
         rows += [{"method": method + (f" --consensus {consensus}" if consensus else ""), "model": "shipped",
                   "category": category, "num_points": points, "cloud": "sample" if size else "full scan",
                   "processes": n, **_throughput(method, category, clouds, repeats, n, consensus),
@@ -124,10 +125,10 @@ def _timed_predictions(method: str, model: str, clouds: list[np.ndarray], repeat
 
 def _worker(method: str, model: str, clouds: list[np.ndarray], repeats: int, barrier, results,
             consensus: str | None, threads: int) -> None:
-    from ..runtime import quiet_runtime
-
-    quiet_runtime()  # a spawned interpreter starts with none of the command line's settings
     try:
+        from ..runtime import quiet_runtime
+
+        quiet_runtime()  # a spawned interpreter starts with none of the command line's settings
         # Each process its share of the cores: as many threads as cores in each would
         # oversubscribe them.
         import numba

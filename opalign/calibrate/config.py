@@ -21,6 +21,7 @@ from ..inference.consensus import checked_rule
 __all__ = ["CalibrationConfig", "calibration_config"]
 
 _VALIDATION = "validation split (docs/results.md)"
+_PAPER = "the OP-Align paper"
 _RELEASE_01_TEST = "release 0.1, on test scans"
 _RELEASE_01 = "release 0.1 (how, not recorded)"
 _RELEASE_01_TRAIN = "release 0.1, cross-validated on training scans"
@@ -37,6 +38,19 @@ class CalibrationConfig:
 
     consensus: the default stages' consensus rule over predict's samples
         (:data:`opalign.inference.consensus.CONSENSUS_RULES`).
+
+    The paper's stages (:mod:`opalign.calibrate.offsets`, every stage set):
+
+    ransac_iterations, ransac_sample_size: the per-part offsets' RANSAC rounds and the
+        instances drawn per round.
+    ransac_angle_deg, ransac_distance: an instance is an inlier of a hypothesis when its offset
+        lies within this angle and this distance (normalised units, mean radius 0.5).
+
+    The cross-validation of the supervised stages:
+
+    folds: the instance-grouped folds every supervised choice is cross-validated over.
+    classifier_strength: the inverse L2 strength of the mode and turn classifiers' logistic
+        regressions.
 
     The supervised stages (:mod:`opalign.calibrate.supervised`), in the order they are fitted:
 
@@ -82,6 +96,12 @@ class CalibrationConfig:
     """
 
     consensus: str = _setting("medoid", _VALIDATION)
+    ransac_iterations: int = _setting(100, _PAPER)
+    ransac_sample_size: int = _setting(5, _PAPER)
+    ransac_angle_deg: float = _setting(10.0, _PAPER)
+    ransac_distance: float = _setting(0.25, _PAPER)
+    folds: int = _setting(5, _RELEASE_01)
+    classifier_strength: float = _setting(1.0, _RELEASE_01)
     other_mode_deg: float = _setting(90.0, _RELEASE_01)
     min_second_mode_scans: int = _setting(10, _RELEASE_01)
     min_second_mode_share: float = _setting(0.1, _RELEASE_01)
@@ -133,6 +153,9 @@ class CalibrationConfig:
         unknown = sorted(set(self.classifiers) - {"linear", "hidden"})
         if unknown:
             raise BadInputError(f"calibration setting classifiers: unknown {', '.join(unknown)} (known: linear, hidden)")
+        if self.ransac_iterations < 1 or self.ransac_sample_size < 1 or self.folds < 2:
+            raise BadInputError("calibration settings: ransac_iterations and ransac_sample_size must be >= 1, "
+                                "folds >= 2")
         if not all(0.0 < share <= 1.0 for share in self.cell_shares):
             raise BadInputError(f"calibration setting cell_shares must lie in (0, 1], got {list(self.cell_shares)}")
 

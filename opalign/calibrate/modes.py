@@ -7,6 +7,7 @@ import numpy as np
 
 from ..errors import BadInputError, ShapeError
 from ..inference.frame_modes import ModeClassifier
+from .config import CalibrationConfig
 
 
 def _standardised(features: np.ndarray, yes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -23,7 +24,8 @@ def _standardised(features: np.ndarray, yes: np.ndarray) -> tuple[np.ndarray, np
     return X, y, mean, scale
 
 
-def fit_classifier(features: np.ndarray, second: np.ndarray, strength: float = 1.0) -> ModeClassifier:
+def fit_classifier(features: np.ndarray, second: np.ndarray,
+                   strength: float = CalibrationConfig.classifier_strength) -> ModeClassifier:
     """The L2-regularised logistic regression (inverse strength ``strength``) of ``second`` (S,)
     bool on ``features`` (S, F), standardised per feature; both classes must occur."""
     from sklearn.linear_model import LogisticRegression
@@ -48,7 +50,8 @@ def fit_hidden_classifier(features: np.ndarray, yes: np.ndarray, hidden: int, pe
                           (W.astype(np.float64), c.astype(np.float64)))
 
 
-def grouped_folds(num_scans: int, groups: np.ndarray | None = None, folds: int = 5, seed: int = 0
+def grouped_folds(num_scans: int, groups: np.ndarray | None = None, folds: int = CalibrationConfig.folds,
+                  seed: int = 0
                   ) -> np.ndarray:
     """(S,) int64: each scan's fold, a seeded shuffle of the groups (S,) (one object instance's
     scans share a fold; without groups, of the scans), at most ``folds`` of them."""
@@ -60,7 +63,8 @@ def grouped_folds(num_scans: int, groups: np.ndarray | None = None, folds: int =
 
 
 def cross_validated_modes(features: np.ndarray, second: np.ndarray, groups: np.ndarray | None = None,
-                          folds: int = 5, seed: int = 0, strength: float = 1.0) -> np.ndarray:
+                          folds: int = CalibrationConfig.folds, seed: int = 0,
+                          strength: float = CalibrationConfig.classifier_strength) -> np.ndarray:
     """(S,) bool: each scan's mode (True: the second) as a classifier fitted WITHOUT its fold
     chooses it.
 

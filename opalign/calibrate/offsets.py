@@ -21,6 +21,7 @@ from ..errors import BadInputError, ShapeError
 from ..eval.metrics import rotation_error_deg
 from ..inference.offsets import PartOffsets
 from ..kernels.joints import chordal_mean
+from .config import CalibrationConfig
 
 
 def _check_poses(R_pred, t_pred, R_gt, t_gt, scale_pred):
@@ -100,10 +101,10 @@ def fit_part_offsets(
     R_gt: np.ndarray,
     t_gt: np.ndarray,
     scale_pred: np.ndarray | None = None,
-    iterations: int = 100,
-    sample_size: int = 5,
-    angle_thresh_deg: float = 10.0,
-    dist_thresh: float = 0.25,
+    iterations: int = CalibrationConfig.ransac_iterations,
+    sample_size: int = CalibrationConfig.ransac_sample_size,
+    angle_thresh_deg: float = CalibrationConfig.ransac_angle_deg,
+    dist_thresh: float = CalibrationConfig.ransac_distance,
     seed: int = 0,
 ) -> PartOffsets:
     """Each reconstruction part's common pose in the canonical frame, by RANSAC over instances.
@@ -115,8 +116,8 @@ def fit_part_offsets(
         normalised unit; None = 1).
     iterations, sample_size: RANSAC rounds and instances drawn per round (all if fewer).
     angle_thresh_deg, dist_thresh: an instance is an inlier of a hypothesis when its offset is
-        within this angle AND this distance (normalised units; the paper: 10 deg, 0.25 at mean
-        radius 0.5).
+        within this angle AND this distance (normalised units). The defaults are
+        :class:`CalibrationConfig`'s (the paper's).
     seed: the sampling seed; the result is a function of the inputs and the seed.
 
     Per part: a hypothesis is the chordal mean rotation and mean translation of a sample of the

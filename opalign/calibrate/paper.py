@@ -19,6 +19,7 @@ from ..eval.metrics import best_permutation, matched_part_ious, rotation_error_d
 from ..inference.observe import observe
 from ..inference.offsets import PartOffsets, calibrated_parts
 from ..inference.stages import twist, unit_vectors
+from .config import CalibrationConfig
 from .modes import grouped_folds
 from .offsets import fit_part_offsets
 
@@ -64,16 +65,18 @@ def part_errors(cal_parts: PartOffsets, net_labels: np.ndarray, observations, R_
                      for o, R in zip(observations, R_gt)])
 
 
-def fit_mode(observations, labels_gt, R_gt: np.ndarray, t_gt: np.ndarray, rows: np.ndarray, seed: int
-              ) -> tuple[np.ndarray, PartOffsets]:
+def fit_mode(observations, labels_gt, R_gt: np.ndarray, t_gt: np.ndarray, rows: np.ndarray, seed: int,
+             config: CalibrationConfig) -> tuple[np.ndarray, PartOffsets]:
     """(net_labels (P,) int64, part offsets) of the scans ``rows``: the most frequent best-IoU
-    label permutation, then RANSAC over those scans under it."""
+    label permutation, then RANSAC over those scans under it (``config``'s ``ransac_*``)."""
     P = R_gt.shape[1]
     votes = Counter(best_permutation(observations[i].estimate.labels, labels_gt[i], P) for i in rows)
     labels = np.array(votes.most_common(1)[0][0], dtype=np.int64)
     R_pred = np.stack([observations[i].estimate.R_cam_part[labels] for i in rows])
     t_pred = np.stack([observations[i].estimate.t_cam_part[labels] for i in rows])
-    return labels, fit_part_offsets(R_pred, t_pred, R_gt[rows], t_gt[rows], seed=seed)
+    return labels, fit_part_offsets(R_pred, t_pred, R_gt[rows], t_gt[rows], iterations=config.ransac_iterations,
+                                    sample_size=config.ransac_sample_size, angle_thresh_deg=config.ransac_angle_deg,
+                                    dist_thresh=config.ransac_distance, seed=seed)
 
 
 def scored(labels: np.ndarray, R: np.ndarray, labels_gt: np.ndarray, R_gt: np.ndarray, P: int
@@ -107,9 +110,9 @@ def observed(net, scans: Sequence, num_points: int, seed: int, on_scan: Callable
     return observations, labels_gt, np.stack([np.asarray(s.gt.part_rotations, dtype=np.float64) for s in scans])
 
 
-def instance_folds(scans: Sequence, seed: int) -> tuple[np.ndarray | None, np.ndarray]:
-    """(each scan's instance (S,), or None where a scan does not say; each scan's fold (S,),
-    :func:`opalign.calibrate.modes.grouped_folds` by instance)."""
+def instance_folds(scans: Sequence, seed: int, folds: int) -> tuple[np.ndarray | None, np.ndarray]:
+    """(each scan's instance (S,), or None where a scan does not say; each scan's fold (S,) of
+    ``folds``, :func:`opalign.calibrate.modes.grouped_folds` by instance)."""
     instances = [scan.instance for scan in scans]
     groups = None if None in instances else np.array(instances)
-    return groups, grouped_folds(len(scans), groups, seed=seed)
+    return groups, grouped_folds(len(scans), groups, folds, seed)

@@ -67,7 +67,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
     observations, labels_gt, R_gt = observed(net, scans, num_points, seed, on_scan, drop_strays, part_icp,
                                               template_frame)
     t_gt = np.stack([o.norm.to_norm(s.gt.part_translations) for o, s in zip(observations, scans)])
-    net_labels, parts = fit_mode(observations, labels_gt, R_gt, t_gt, np.arange(len(scans)), seed)
+    net_labels, parts = fit_mode(observations, labels_gt, R_gt, t_gt, np.arange(len(scans)), seed, config)
 
     J = cat.num_joints
     joints = canonical_joints(cat, scans)
@@ -84,7 +84,7 @@ def calibrate_net(net, scans: Sequence, category: str, num_points: int, seed: in
                                  np.zeros(J), drop_strays=drop_strays, part_icp=part_icp,
                                  template_frame=template_frame)
     S = len(scans)
-    groups, fold = instance_folds(scans, seed)
+    groups, fold = instance_folds(scans, seed, config.folds)
     cross_validated = len(np.unique(fold)) > 1
     # The second mode told by the geometry alone, and by the views too: each with its own joints,
     # since each mode keeps the joint axes and pivots of its own scans (a door hinged on the other

@@ -27,8 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..categories import PRISMATIC, Category, get_category
-from ..errors import BadInputError
+from ..categories import PRISMATIC, Category
 from ..eval.metrics import matched_part_ious, rotation_error_deg
 from ..inference.calibration import NetCalibration, SecondMode, mode_features
 from ..inference.frame_modes import ModeClassifier
@@ -39,7 +38,7 @@ from ..inference.state_lines import StateCorrection
 from ..inference.viewpoint import ViewPrior, block_of
 from .config import CalibrationConfig
 from .modes import cross_validated_modes, fit_classifier, fit_hidden_classifier
-from .paper import canonical_joints, fit_mode, instance_folds, mean_joints, mean_rotation, observed, part_errors, scored
+from .paper import canonical_joints, fit_mode, mean_joints, mean_rotation, part_errors, scored
 from .states import fit_lines
 from .template import joints_in, template_of, template_points
 
@@ -61,7 +60,7 @@ def fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, 
     other = np.flatnonzero(first_errors.max(axis=1) > config.other_mode_deg)
     if len(other) < max(config.min_second_mode_scans, config.min_second_mode_share * S):
         return None
-    labels, parts = fit_mode(observations, labels_gt, R_gt, t_gt, other, seed)
+    labels, parts = fit_mode(observations, labels_gt, R_gt, t_gt, other, seed, config)
     errors = np.stack([error_first, part_errors(parts, labels, observations, R_gt).mean(axis=1)], axis=1)
     # Each scan's views are the other instances' (the other scans', without instances), as a new
     # instance's are all the training scans'.
@@ -73,12 +72,13 @@ def fit_second_mode(first: NetCalibration, observations, labels_gt, R_gt, t_gt, 
     in_second = errors[:, 1] < errors[:, 0]
     if in_second.all() or not in_second.any():
         return None
-    chosen = cross_validated_modes(features, in_second, groups, seed=seed)
+    chosen = cross_validated_modes(features, in_second, groups, config.folds, seed, config.classifier_strength)
     error_chosen = np.where(chosen, errors[:, 1], errors[:, 0]).mean()
     if error_chosen > error_first.mean() - config.min_second_mode_gain_deg:
         return None
     second = SecondMode(parts, labels, *mean_joints(axes, pivots, np.flatnonzero(in_second)),
-                        fit_classifier(features, in_second), float(in_second.mean()), float(error_first.mean()),
+                        fit_classifier(features, in_second, config.classifier_strength), float(in_second.mean()),
+                        float(error_first.mean()),
                         float(error_chosen), None if views is None else views.copy())
     return second, in_second, chosen
 
@@ -111,7 +111,7 @@ def _turn_classifier(candidates: list, rows: np.ndarray, kind: str = "linear",
     if not X or np.concatenate(y).all() or not np.concatenate(y).any():
         return None
     if kind == "linear":
-        return fit_classifier(np.concatenate(X), np.concatenate(y))
+        return fit_classifier(np.concatenate(X), np.concatenate(y), config.classifier_strength)
     return fit_hidden_classifier(np.concatenate(X), np.concatenate(y), config.turn_hidden, config.turn_penalty)
 
 

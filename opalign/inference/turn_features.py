@@ -36,7 +36,7 @@ from .face_snap import FLATNESS_MAX, normal_rows
 __all__ = ["HISTOGRAM_BINS", "TURN_FEATURES", "turn_features"]
 
 #: Bins along each canonical axis of the occupancy histogram (a 4 x 4 x 4 grid; 3 was within
-#: 2-3 points of it on the probes above, 4 ahead on the drawer).
+#: 2-3 points of it on the module docstring's probes, 4 ahead on the drawer).
 HISTOGRAM_BINS = 4
 #: A normal lies along an axis within this angle (its cosine is cos 30 deg).
 FACE_COS = np.cos(np.radians(30.0))

@@ -2,8 +2,9 @@
 nearest-point grid is built once by scipy's distance transform, imported when one is built).
 
 Point clouds are float32 C-contiguous ``(B, N, 3)`` batches (the wrappers convert and check,
-raising :class:`opalign.errors.ShapeError`); kernels return indices and distances, never
-gradients: :mod:`opalign.ops` gathers and differentiates in torch.
+raising :class:`opalign.errors.ShapeError`), except in :mod:`.cells` and :mod:`.moments`,
+which take one float64 ``(N, 3)`` cloud of a whole scan; kernels return indices and distances,
+never gradients: :mod:`opalign.ops` gathers and differentiates in torch.
 
 Threads: the parallel kernels use Numba's threads (``numba.set_num_threads``). On cores shared
 with other busy processes OpenMP's spin-waiting makes them many times slower: the command line

@@ -4,11 +4,12 @@ Giving each of a full scan's 40-80 thousand points the label of its nearest samp
 the one step of predict whose cost grows with the scan. The reference points (a sample of about
 a thousand) are bucketed into cubic cells, about one per point where they cover a surface; a
 query visits the cells in rings of growing Chebyshev radius r around its own and stops once the
-best distance found is at most (r + inset) h, h the cell side and inset h the query's distance
-to its own cell's nearest face: every point of ring r + 1 or beyond is at least that far. A
-query of the scan lies within a sample spacing of its nearest sample, so it mostly stops after
-its own cell or the first ring. The answer is exact (ties go to the smaller reference index), unlike the
-articulation search's :class:`opalign.kernels.NearestGrid`, whose lookups are approximate.
+best distance found is below (r + inset) h, h the cell side and inset h the query's distance to
+its own cell's nearest face: every point of ring r + 1 or beyond is at least that far. A query
+of the scan lies within a sample spacing of its nearest sample, so it mostly stops after its own
+cell or the first ring; one far outside the grid is answered by a plain scan. The answer is
+exact (ties go to the smaller reference index), unlike the articulation search's
+:class:`opalign.kernels.NearestGrid`, whose lookups are approximate.
 """
 
 from __future__ import annotations
@@ -42,6 +43,27 @@ def _bucket(points, origin, inv_cell, dims):
     return order, start
 
 
+#: A query farther than this many cells from the grid is answered by a plain scan of the
+#: reference points: rings that far out would each cross the whole grid (and its cell index
+#: could pass an int64).
+_FAR_CELLS = 64.0
+# No row yet: larger than any, so that the first point, even at an overflowed (infinite)
+# distance, is taken.
+_NONE = np.int64(1) << 62
+
+
+@njit(cache=True)
+def _scan_all(qx, qy, qz, by_cell, order):
+    """The nearest reference row of one query by brute force, ties to the smaller row."""
+    best_d, best_j = np.inf, _NONE
+    for s in range(by_cell.shape[0]):
+        dx, dy, dz = by_cell[s, 0] - qx, by_cell[s, 1] - qy, by_cell[s, 2] - qz
+        d = dx * dx + dy * dy + dz * dz
+        if d < best_d or (d == best_d and order[s] < best_j):
+            best_d, best_j = d, order[s]
+    return best_j
+
+
 @njit(parallel=True, cache=True)
 def _nearest(queries, by_cell, order, start, origin, cell, d0, d1, d2):
     """by_cell (M, 3): the reference points in cell order, order their rows, start the cells'
@@ -52,14 +74,18 @@ def _nearest(queries, by_cell, order, start, origin, cell, d0, d1, d2):
     for q in prange(n):
         qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
         fi, fj, fk = (qx - origin[0]) * inv_cell, (qy - origin[1]) * inv_cell, (qz - origin[2]) * inv_cell
+        if max(-fi, fi - d0, -fj, fj - d1, -fk, fk - d2) > _FAR_CELLS:
+            out[q] = _scan_all(qx, qy, qz, by_cell, order)
+            continue
         ci, cj, ck = int(np.floor(fi)), int(np.floor(fj)), int(np.floor(fk))
         # After ring r every unvisited point is at least (r + inset) h away, inset the query's
         # distance to its own cell's nearest face, in cells.
         inset = min(fi - ci, ci + 1 - fi, fj - cj, cj + 1 - fj, fk - ck, ck + 1 - fk)
-        # Beyond this ring no cell of the grid is left.
+        # The rings before the first hold no cell of the grid, and none is left beyond the last.
+        first = max(0, -ci, ci - d0 + 1, -cj, cj - d1 + 1, -ck, ck - d2 + 1)
         last = max(abs(ci), abs(ci - d0 + 1), abs(cj), abs(cj - d1 + 1), abs(ck), abs(ck - d2 + 1))
-        best_d, best_j = np.inf, -1
-        for r in range(last + 1):
+        best_d, best_j = np.inf, _NONE
+        for r in range(first, last + 1):
             for i in range(max(ci - r, 0), min(ci + r, d0 - 1) + 1):
                 for j in range(max(cj - r, 0), min(cj + r, d1 - 1) + 1):
                     on_ring = abs(i - ci) == r or abs(j - cj) == r
@@ -75,7 +101,8 @@ def _nearest(queries, by_cell, order, start, origin, cell, d0, d1, d2):
                             d = dx * dx + dy * dy + dz * dz
                             if d < best_d or (d == best_d and order[s] < best_j):
                                 best_d, best_j = d, order[s]
-            if best_j >= 0 and best_d <= ((r + inset) * cell) ** 2:
+            # Strictly nearer: an unvisited point at exactly that distance may hold a smaller row.
+            if best_j != _NONE and best_d < ((r + inset) * cell) ** 2:
                 break
         out[q] = best_j
     return out

@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from .. import __version__
-from ..calibrate import CalibrationConfig, calibrate_stages, check_stages
+from ..calibrate import CalibrationConfig, calibrate_stages, calibration_config, check_stages
 from ..calibrate.records import calibration_records
 from ..data.io import validate_points
 from ..data.scan import Scan
@@ -87,9 +87,9 @@ class OPAlignMethod(Method):
 
         scans: scans of the category; the first ``labelled`` of them that hold GT are read (and
         nothing of the others). stages: :data:`opalign.calibrate.stages.CALIBRATION_STAGES`;
-        config: the calibration's settings (None: the defaults). The record keeps how many
-        labelled scans the calibration read, its stages and the settings that differ from the
-        defaults.
+        config: the calibration's settings (None: those this model was calibrated with, as its
+        record keeps them; the defaults where it keeps none). The record keeps how many labelled
+        scans the calibration read, its stages and the settings that differ from the defaults.
         """
 
         self._check_fitted()
@@ -106,7 +106,8 @@ class OPAlignMethod(Method):
                 break
         if not records:
             raise BadInputError("none of the scans holds ground truth, which the calibration reads")
-        config = config or CalibrationConfig()
+        if config is None:
+            config = calibration_config((self.record_.get("calibration") or {}).get("config"))
         calibration = calibrate_stages(self.net_, records, self.category, self.num_points_, stages, self.seed_,
                                        config=config)
         method = copy.copy(self)

@@ -16,9 +16,10 @@ def test_predict_bench_measures_both_methods_in_one_run():
     ballast = np.ones(3 << 26)
     rows = run_predict_bench(num_scans=2, repeats=1)
     del ballast
+    # The fastest consensus rule only on full scans: a sample is read once whatever the rule.
     assert [(r["cloud"], r["method"], r["processes"]) for r in rows] == [
-        (c, m, n) for c in ("sample", "full scan") for m in ("icp", "opalign", "opalign --consensus one")
-        for n in (1, 2)]
+        (c, m, n) for c, methods in (("sample", ("icp", "opalign")), ("full scan", ("icp", "opalign", "opalign --consensus one")))
+        for m in methods for n in (1, 2)]
     for r in rows:
         assert r["model"] == "shipped" and r["category"] == "suitcase"
         # A generated suitcase scan holds tens of thousands of object points.

@@ -67,6 +67,11 @@ def test_calibrate_reads_at_most_n_labelled_scans(cli, unlabelled_model, laptop_
     # The settings' consensus rule is the one predict keeps; the record keeps what was changed.
     assert method.consensus == "one"
     assert method.record["calibration"]["config"] == {"consensus": "one", "min_frame_gain_deg": 2.0}
+    # Calibrated again without --config, the model keeps the settings it was calibrated with.
+    again = tmp_path / "again.pt"
+    assert cli("calibrate", "--model", out, "--data", laptop_test_dir, "--labelled", "2",
+               "--out", again).returncode == 0
+    assert OPAlignMethod.load(str(again)).record["calibration"]["config"] == method.record["calibration"]["config"]
     assert method.calibration_.labelled_scans == 2 and not method.calibration_.learned_frame
     assert "opalign calibrate" in method.record["calibration"]["command"]
     pred_out = tmp_path / "pred.json"

@@ -11,7 +11,8 @@ from opalign.kernels.cells import nearest_reference
 
 def brute_force(queries, points):
     """Nearest row in float64, ties to the smaller row (argmin takes the first)."""
-    sq = ((np.asarray(queries, np.float64)[:, None] - np.asarray(points, np.float64)[None]) ** 2).sum(-1)
+    with np.errstate(over="ignore"):  # far queries: every distance is infinite, row 0 is taken
+        sq = ((np.asarray(queries, np.float64)[:, None] - np.asarray(points, np.float64)[None]) ** 2).sum(-1)
     return sq.argmin(axis=1)
 
 
@@ -29,6 +30,22 @@ def test_queries_far_outside_the_grid():
     rng = np.random.default_rng(1)
     points = rng.normal(size=(200, 3))
     queries = rng.normal(size=(300, 3)) * 50.0
+    np.testing.assert_array_equal(nearest_reference(queries, points), brute_force(queries, points))
+
+
+def test_a_tie_just_beyond_the_visited_rings_goes_to_the_smaller_row():
+    # The query sits in the middle of its cell; row 1 is found in its own cell, row 0 lies in the
+    # next ring at exactly the same distance (the search may not stop at an equal bound).
+    points = np.array([[1.0, 0.5, 0.5], [0.0, 0.5, 0.5], [2.0, 2.0, 2.0], [0.0, 0.0, 0.0]])
+    queries = np.array([[0.5, 0.5, 0.5]])
+    np.testing.assert_array_equal(nearest_reference(queries, points), brute_force(queries, points))
+
+
+@pytest.mark.parametrize("far", [1e3, 1e8, 1e12, 1e20, -1e300])
+def test_a_query_far_outside_the_grid_is_answered_at_once(far):
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(300, 3))
+    queries = np.concatenate([rng.normal(size=(20, 3)), [[far, 0.5, -2.0], [0.1, far, far]]])
     np.testing.assert_array_equal(nearest_reference(queries, points), brute_force(queries, points))
 
 
@@ -60,7 +77,7 @@ def test_bad_input(queries, points, error):
         nearest_reference(queries, points)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), m=st.integers(1, 80), n=st.integers(0, 120),
        flat=st.sampled_from([None, 0, 1, 2]), scale=st.sampled_from([1e-3, 1.0, 1e3]),
        grid=st.booleans())
@@ -69,8 +86,8 @@ def test_matches_brute_force(seed, m, n, flat, scale, grid):
     rng = np.random.default_rng(seed)
     points = rng.normal(size=(m, 3)) * scale
     queries = rng.normal(size=(n, 3)) * scale * 1.5
-    if grid:  # lattice coordinates: many exact ties, many points on cell faces
-        points, queries = np.round(points / scale * 2) * scale, np.round(queries / scale * 2) * scale
+    if grid:  # half-integer lattice coordinates: many exact ties, many points on cell faces
+        points, queries = np.round(points / scale * 2) * scale / 2, np.round(queries / scale * 2) * scale / 2
     if flat is not None:
         points[:, flat] = 0.0
     np.testing.assert_array_equal(nearest_reference(queries, points), brute_force(queries, points))

@@ -30,5 +30,7 @@ def test_matches_numpy(seed, n, dtype, bad, strided):
         centred = x[finite] - mean
         np.testing.assert_allclose(cloud_scatter(points[finite], mean), centred.T @ centred,
                                    rtol=1e-10, atol=1e-8)
+        if finite.all():  # the array as given: strided, or of another dtype
+            np.testing.assert_allclose(cloud_scatter(points, mean), centred.T @ centred, rtol=1e-10, atol=1e-8)
     else:
         assert np.isinf(low).all() and np.isinf(high).all()
