@@ -45,8 +45,8 @@ def _test_figures(model_path: str) -> str:
 @click.option("--model", required=True, help="A category name (shipped model) or an opalign checkpoint file.")
 @handle_errors
 def info(model):
-    """Describe an opalign model: its category, its calibration, the stages predict runs, and how
-    it was made."""
+    """Describe an opalign model: its category, its calibration and the settings it changed, the
+    stages predict runs, and how it was made."""
     from opalign.inference.stages import active_stages
     from opalign.methods.registry import load_model
 
@@ -59,9 +59,11 @@ def info(model):
     if recalibrated:
         made += f"; then {recalibrated}"
     agreement = record.get("frame_agreement") or {}
+    settings = (record.get("calibration") or {}).get("config") or {}
     rows = [("category", f"{cat.name}: parts {', '.join(cat.parts)}; joints {joints or 'none'}"),
             ("calibration", f"{labelled} labelled scans, stages {(record.get('calibration') or {}).get('stages', 'unknown')}"
                             + ("; parts named part0, part1... (the learned frame)" if cal.learned_frame else "")),
+            ("settings", ", ".join(f"{k} {v}" for k, v in settings.items()) or "the defaults (docs/settings.md)"),
             ("predict stages", ", ".join(active_stages(cal))),
             ("predict sampling", f"{method.num_points_} points, seed {method.seed_}, consensus {cal.consensus}"),
             ("made by", f"{made} (opalign {record.get('opalign_version', 'before 0.3')})"),

@@ -72,6 +72,8 @@ def test_calibrate_reads_at_most_n_labelled_scans(cli, unlabelled_model, laptop_
     assert cli("calibrate", "--model", out, "--data", laptop_test_dir, "--labelled", "2",
                "--out", again).returncode == 0
     assert OPAlignMethod.load(str(again)).record["calibration"]["config"] == method.record["calibration"]["config"]
+    shown = cli("info", "--model", again)
+    assert "settings:         consensus one, min_frame_gain_deg 2.0" in shown.stdout.splitlines()
     assert method.calibration_.labelled_scans == 2 and not method.calibration_.learned_frame
     assert "opalign calibrate" in method.record["calibration"]["command"]
     pred_out = tmp_path / "pred.json"

@@ -147,4 +147,5 @@ def test_info_describes_a_model_and_its_stages(cli, hinge_box_model):
     assert lines["category"].strip() == "hinge box: parts bottom, top; joints bottom -> top (revolute)"
     assert lines["calibration"].strip().startswith("0 labelled scans") and "learned frame" in lines["calibration"]
     assert lines["predict stages"].strip() == "network, part offsets, joint axes"
+    assert lines["settings"].strip() == "the defaults (docs/settings.md)"
     assert "opalign train --category-file" in lines["made by"]
